@@ -1,0 +1,408 @@
+"""Every parameter of staxbt, in one place.
+
+The defaults are those of DESIGN.md §2 (shelf, camera, target, object sizes, V, H, B, aspect
+ratios) plus the choices the project made where the design is silent (each documented beside
+its field). A :class:`Config` is immutable; derive a changed one with :func:`dataclasses.replace`
+or :meth:`Config.with_overrides`. It loads from and saves to TOML, one table per section::
+
+    [camera]
+    fx = 277.0
+
+Units: metres, seconds, radians, pixels; colours are 0-255 RGB.
+
+Frames: the shelf frame has its origin at the centre of the shelf floor, +y out of the opening,
++z up. The simulated camera is a level pinhole looking along -y, so an image column is a
+vertical plane and image right is shelf -x (OpenCV convention: x right, y down, z forward).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the file and field."""
+
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ShelfConfig:
+    """Shelf interior (metres)."""
+
+    width: float = 0.80  # x in [-width/2, width/2]
+    depth: float = 0.50  # y in [-depth/2, depth/2], back wall at -depth/2
+    height: float = 0.50  # z in [0, height]
+    ceiling_margin: float = 0.10  # every stack stays this far below the ceiling
+    color: tuple[int, int, int] = (200, 190, 170)
+
+    @property
+    def x_range(self) -> Range:
+        return (-self.width / 2, self.width / 2)
+
+    @property
+    def y_range(self) -> Range:
+        return (-self.depth / 2, self.depth / 2)
+
+    @property
+    def max_stack_top(self) -> float:
+        return self.height - self.ceiling_margin
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Level pinhole camera looking along shelf -y (pixels, metres)."""
+
+    width: int = 320
+    height: int = 240
+    fx: float = 277.0
+    fy: float = 277.0
+    cx: float | None = None  # None: the image centre, width / 2
+    cy: float | None = None  # None: the image centre, height / 2
+    position: tuple[float, float, float] = (0.0, 1.10, 0.25)
+
+    @property
+    def principal_point(self) -> tuple[float, float]:
+        cx = self.width / 2 if self.cx is None else self.cx
+        cy = self.height / 2 if self.cy is None else self.cy
+        return (cx, cy)
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """The hidden target: a green box resting on the floor."""
+
+    width: float = 0.06
+    depth: float = 0.06
+    aspect_ratio: float = 1.0  # height : width (1:1 by default; 2 and 4 for the sensitivity study)
+    color: tuple[int, int, int] = (30, 180, 60)
+    # HSV window that the real-image visibility uses (OpenCV ranges: H 0-179, S and V 0-255).
+    hsv_low: tuple[int, int, int] = (40, 80, 50)
+    hsv_high: tuple[int, int, int] = (85, 255, 255)
+
+    @property
+    def height(self) -> float:
+        return self.width * self.aspect_ratio
+
+
+@dataclass(frozen=True)
+class ObjectConfig:
+    """Occluding objects and how the scene generator draws them."""
+
+    cuboid_width: Range = (0.05, 0.16)
+    cuboid_depth: Range = (0.05, 0.16)
+    cuboid_height: Range = (0.06, 0.22)
+    cylinder_radius: Range = (0.03, 0.07)
+    cylinder_height: Range = (0.06, 0.22)
+    cylinder_share: float = 0.35  # fraction of generated objects that are cylinders
+    stacked_share: float = 0.35  # fraction of generated objects placed on another object
+    max_stack_levels: int = 3  # objects in one stack, floor object included
+    min_gap: float = 0.004  # generator: free space kept between footprints on the floor
+    # Hue band (degrees) that occluder colours avoid, so the target stays the only green thing.
+    forbidden_hue: Range = (70.0, 170.0)
+    density: float = 400.0  # kg/m^3, for the physics simulation
+
+
+@dataclass(frozen=True)
+class OccupancyConfig:
+    """Geometric occupancy distribution (DESIGN.md §4)."""
+
+    aspect_ratios: tuple[float, ...] = (1.0, 2.0, 4.0)
+    pose_step_x: float = 0.005  # grid of candidate target poses on the floor
+    pose_step_y: float = 0.01
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Success and horizon."""
+
+    visibility_threshold: float = 0.80  # V
+    horizon_per_object: int = 2  # H = 2N in simulation
+    hardware_horizon: int = 20  # H on the real robot
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    """Action generation (paper §4.3) and the first-order model of a move."""
+
+    bins: int = 8  # B
+    push_min_distance: float = 0.01  # shorter pushes are not proposed
+    # The bluction tool enters above the object's top face; it needs this much headroom.
+    tool_clearance: float = 0.03
+    tool_width: float = 0.05  # width (x) of the tool's corridor from the opening to the grasp
+    lift_clearance: float = 0.005  # gap kept under a carried object above what it passes over
+    pull_out_margin: float = 0.02  # a pulled-out object clears the opening by this much
+    contact_tolerance: float = 1e-6  # overlaps thinner than this are touching, not colliding
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Policy parameters (MCTSSS and the oracle; DARSS has none of its own)."""
+
+    mcts_depth: int = 2  # k_max
+    mcts_rollouts: int = 500  # M
+    mcts_gamma: float = 0.9
+    mcts_root_sampling: str = "stratified"  # "stratified" or "uniform"
+    mcts_child_sampling: str = "uniform"  # "uniform" or "support"
+    oracle_max_depth: int = 6
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Bluction tool motion limits and the Fetch arm (issue 7)."""
+
+    tool_max_velocity: float = 0.15  # m/s, Cartesian
+    tool_max_acceleration: float = 0.5  # m/s^2
+    tool_max_jerk: float = 4.0  # m/s^3
+    sample_period: float = 0.02  # s, trajectory sampling
+    approach_distance: float = 0.10  # m, standoff in front of the first contact
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """SAPIEN physics world (issue 7)."""
+
+    timestep: float = 1.0 / 240.0
+    settle_time: float = 0.5  # s of physics after each action
+    shelf_elevation: float = 0.70  # height of the shelf floor above the ground
+
+
+@dataclass(frozen=True)
+class Config:
+    """All of staxbt's parameters."""
+
+    shelf: ShelfConfig = field(default_factory=ShelfConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    objects: ObjectConfig = field(default_factory=ObjectConfig)
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    actions: ActionConfig = field(default_factory=ActionConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def horizon(self, n_objects: int) -> int:
+        """Simulation horizon H = 2N."""
+        return self.episode.horizon_per_object * n_objects
+
+    def with_overrides(self, **sections: dict[str, Any]) -> Config:
+        """A copy with fields replaced, e.g. ``with_overrides(actions={"bins": 4})``; validated."""
+        data = self.to_dict()
+        for name, values in sections.items():
+            if name not in data:
+                raise ConfigError(f"unknown config section [{name}]")
+            data[name].update(values)
+        return Config.from_dict(data, source="overrides")
+
+    # --- TOML -----------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {}
+        for section in dataclasses.fields(self):
+            values = {}
+            for f in dataclasses.fields(getattr(self, section.name)):
+                value = getattr(getattr(self, section.name), f.name)
+                if value is None:
+                    continue  # TOML has no null: an absent key means the default
+                values[f.name] = list(value) if isinstance(value, tuple) else value
+            out[section.name] = values
+        return out
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+
+    @classmethod
+    def load(cls, path: str | Path) -> Config:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> Config:
+        sections = {}
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        for name, values in data.items():
+            if name not in known:
+                raise ConfigError(f"{source}: unknown section [{name}] (known: {', '.join(known)})")
+            if not isinstance(values, dict):
+                raise ConfigError(f"{source}: [{name}] must be a table")
+            section_cls = _section_class(known[name])
+            sections[name] = _build_section(section_cls, values, f"{source}: [{name}]")
+        config = cls(**sections)
+        validate(config, source)
+        return config
+
+
+def _section_class(f: dataclasses.Field) -> type:
+    return typing.get_type_hints(Config)[f.name]
+
+
+def _build_section(section_cls: type, values: dict[str, Any], where: str) -> Any:
+    hints = typing.get_type_hints(section_cls)
+    kwargs = {}
+    for key, value in values.items():
+        if key not in hints:
+            raise ConfigError(f"{where} {key}: unknown field (known: {', '.join(hints)})")
+        kwargs[key] = _coerce(value, hints[key], f"{where} {key}")
+    return section_cls(**kwargs)
+
+
+def _coerce(value: Any, hint: Any, where: str) -> Any:
+    """Check a TOML value against a field's type hint and convert lists to tuples."""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(hint) if a is not type(None)]
+        return _coerce(value, options[0], where)
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], where) for v in value)
+        if len(value) != len(args):
+            raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+        return tuple(_coerce(v, a, where) for v, a in zip(value, args, strict=True))
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    return value
+
+
+# --- validation ------------------------------------------------------------------------------
+
+
+def validate(config: Config, source: str = "config") -> None:
+    """Raise :class:`ConfigError` naming the first invalid field."""
+
+    def fail(field_name: str, message: str) -> typing.NoReturn:
+        raise ConfigError(f"{source}: {field_name}: {message}")
+
+    def positive(section: str, name: str) -> None:
+        value = getattr(getattr(config, section), name)
+        if not (value > 0) or not math.isfinite(value):
+            fail(f"[{section}] {name}", f"must be a positive number, got {value}")
+
+    def size_range(section: str, name: str) -> None:
+        lo, hi = getattr(getattr(config, section), name)
+        if not (0 < lo <= hi) or not math.isfinite(hi):
+            fail(f"[{section}] {name}", f"must be [min, max] with 0 < min <= max, got [{lo}, {hi}]")
+
+    def share(section: str, name: str) -> None:
+        value = getattr(getattr(config, section), name)
+        if not 0 <= value <= 1:
+            fail(f"[{section}] {name}", f"must lie in [0, 1], got {value}")
+
+    for name in ("width", "depth", "height"):
+        positive("shelf", name)
+    if not 0 <= config.shelf.ceiling_margin < config.shelf.height:
+        fail("[shelf] ceiling_margin", "must lie in [0, shelf height)")
+    for name in ("width", "height"):
+        positive("camera", name)
+    for name in ("fx", "fy"):
+        positive("camera", name)
+    for name in ("width", "depth", "aspect_ratio"):
+        positive("target", name)
+    for name in ("cuboid_width", "cuboid_depth", "cuboid_height", "cylinder_radius",
+                 "cylinder_height"):
+        size_range("objects", name)
+    share("objects", "cylinder_share")
+    share("objects", "stacked_share")
+    if config.objects.max_stack_levels < 1:
+        fail("[objects] max_stack_levels", "must be at least 1")
+    if config.objects.min_gap < 0:
+        fail("[objects] min_gap", "must not be negative")
+    for ratio in config.occupancy.aspect_ratios:
+        if not ratio > 0:
+            fail("[occupancy] aspect_ratios", f"must be positive, got {ratio}")
+    if config.target.aspect_ratio not in config.occupancy.aspect_ratios:
+        fail("[target] aspect_ratio", f"must be one of [occupancy] aspect_ratios "
+             f"{list(config.occupancy.aspect_ratios)}, got {config.target.aspect_ratio}")
+    positive("occupancy", "pose_step_x")
+    positive("occupancy", "pose_step_y")
+    if not 0 < config.episode.visibility_threshold <= 1:
+        fail("[episode] visibility_threshold", "must lie in (0, 1]")
+    if config.episode.horizon_per_object < 1 or config.episode.hardware_horizon < 1:
+        fail("[episode] horizon", "horizons must be at least 1")
+    if config.actions.bins < 1:
+        fail("[actions] bins", f"must be at least 1, got {config.actions.bins}")
+    for name in ("tool_clearance", "tool_width", "pull_out_margin"):
+        positive("actions", name)
+    if config.policy.mcts_depth < 1 or config.policy.mcts_rollouts < 1:
+        fail("[policy] mcts_depth/mcts_rollouts", "must be at least 1")
+    if not 0 <= config.policy.mcts_gamma <= 1:
+        fail("[policy] mcts_gamma", "must lie in [0, 1]")
+    if config.policy.mcts_root_sampling not in ("stratified", "uniform"):
+        fail("[policy] mcts_root_sampling", "must be 'stratified' or 'uniform'")
+    if config.policy.mcts_child_sampling not in ("uniform", "support"):
+        fail("[policy] mcts_child_sampling", "must be 'uniform' or 'support'")
+    for name in ("tool_max_velocity", "tool_max_acceleration", "tool_max_jerk", "sample_period"):
+        positive("motion", name)
+    positive("sim", "timestep")
+    _validate_camera_sees_shelf(config, fail)
+    _validate_target_fits(config, fail)
+
+
+Fail = typing.Callable[..., typing.NoReturn]
+
+
+def _validate_camera_sees_shelf(config: Config, fail: Fail) -> None:
+    """The whole shelf opening must project inside the image."""
+    cam, shelf = config.camera, config.shelf
+    cx, cy = cam.principal_point
+    px, py, pz = cam.position
+    front = shelf.depth / 2
+    if py <= front:
+        fail("[camera] position", f"y = {py} must lie in front of the shelf opening (y > {front})")
+    if not 0 <= cx <= cam.width or not 0 <= cy <= cam.height:
+        fail("[camera] cx/cy", "the principal point must lie inside the image")
+    depth = py - front
+    for x in shelf.x_range:
+        for z in (0.0, shelf.height):
+            u = cx - cam.fx * (x - px) / depth
+            v = cy - cam.fy * (z - pz) / depth
+            if not (0 <= u < cam.width and 0 <= v < cam.height):
+                fail("[camera]", f"cannot see the whole shelf: the opening corner "
+                     f"(x={x:+.2f}, z={z:.2f}) projects to pixel ({u:.0f}, {v:.0f}), outside "
+                     f"the {cam.width}x{cam.height} image")
+
+
+def _validate_target_fits(config: Config, fail: Fail) -> None:
+    t, shelf = config.target, config.shelf
+    if t.width >= shelf.width or t.depth >= shelf.depth:
+        fail("[target] width/depth", "the target must fit on the shelf floor")
+    tallest = t.width * max(config.occupancy.aspect_ratios)
+    if tallest >= config.camera.position[2]:
+        fail("[occupancy] aspect_ratios", f"the tallest target ({tallest:.2f} m) must stay below "
+             f"the camera ({config.camera.position[2]:.2f} m) for the geometric occupancy model")
+
+
+DEFAULT = Config()
