@@ -1,0 +1,28 @@
+"""Builders for hand-made shelves used across the tests."""
+
+from __future__ import annotations
+
+from staxbt.config import DEFAULT, Config
+from staxbt.world.objects import FLOOR, ShelfObject
+from staxbt.world.state import ShelfState
+
+
+def target_at(x: float, y: float, size: float = 0.06) -> ShelfObject:
+    return ShelfObject.cuboid("target", (size, size, size), (x, y, 0.0), (30, 180, 60))
+
+
+def box(oid: str, size, position, color=(200, 60, 60)) -> ShelfObject:
+    return ShelfObject.cuboid(oid, size, position, color)
+
+
+def cyl(oid: str, radius: float, height: float, position, color=(60, 60, 200)) -> ShelfObject:
+    return ShelfObject.make_cylinder(oid, radius, height, position, color)
+
+
+def make_state(objects, target=None, support=None, config: Config = DEFAULT) -> ShelfState:
+    """A state with every object on the floor unless ``support`` says otherwise."""
+    target = target or target_at(0.3, -0.2)
+    sup = {o.id: FLOOR for o in objects}
+    sup.update(support or {})
+    sup[target.id] = FLOOR
+    return ShelfState(config.shelf, tuple(objects), target, sup)
