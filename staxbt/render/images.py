@@ -1,0 +1,54 @@
+"""Turning depth and segmentation images into pictures a person can look at."""
+
+from __future__ import annotations
+
+import colorsys
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+
+def depth_to_rgb(depth: np.ndarray, near: float | None = None,
+                 far: float | None = None) -> np.ndarray:
+    """Grey levels, near = bright; the range defaults to the image's own."""
+    finite = depth[np.isfinite(depth)]
+    near = float(finite.min()) if near is None else near
+    far = float(finite.max()) if far is None else far
+    scaled = 1.0 - np.clip((depth - near) / max(far - near, 1e-9), 0.0, 1.0)
+    grey = (40 + 215 * scaled).astype(np.uint8)
+    return np.repeat(grey[..., None], 3, axis=-1)
+
+
+def label_color(label: int) -> tuple[int, int, int]:
+    """A distinct colour per label (golden-ratio hues); label 0 (shelf) is dark grey."""
+    if label == 0:
+        return (50, 50, 50)
+    hue = (label * 0.618033988749895) % 1.0
+    r, g, b = colorsys.hsv_to_rgb(hue, 0.75, 0.95)
+    return (int(r * 255), int(g * 255), int(b * 255))
+
+
+def segmentation_to_rgb(segmentation: np.ndarray) -> np.ndarray:
+    labels = np.unique(segmentation)
+    palette = np.zeros((int(labels.max()) + 1, 3), np.uint8)
+    for label in labels:
+        palette[label] = label_color(int(label))
+    return palette[segmentation]
+
+
+def side_by_side(images: list[np.ndarray], gap: int = 4) -> np.ndarray:
+    height = max(im.shape[0] for im in images)
+    parts = []
+    for i, im in enumerate(images):
+        if i:
+            parts.append(np.full((height, gap, 3), 255, np.uint8))
+        pad = np.full((height - im.shape[0], im.shape[1], 3), 255, np.uint8)
+        parts.append(np.concatenate([im, pad], axis=0))
+    return np.concatenate(parts, axis=1)
+
+
+def save_png(image: np.ndarray, path: str | Path, scale: int = 1) -> None:
+    if scale > 1:
+        image = np.kron(image, np.ones((scale, scale, 1), np.uint8))
+    Image.fromarray(image).save(path)

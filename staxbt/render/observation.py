@@ -1,0 +1,45 @@
+"""What a robot's camera returns: one RGB-D frame with instance segmentation.
+
+The same :class:`Observation` comes from the first-order simulator, SAPIEN and the real Fetch,
+so perception runs unchanged on any of them (the ManiSkill habit).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from staxbt.render.camera import Camera
+from staxbt.render.renderer import render_state, state_labels
+from staxbt.world.state import ShelfState
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One frame.
+
+    rgb (H, W, 3) uint8; depth (H, W) float32 metres along the optical axis; segmentation
+    (H, W) int32 with 0 for the shelf; ``labels`` names the object behind each label (the
+    segmenter's track id in simulation); ``target_label`` is the target's label when the
+    segmenter knows it (simulation), else None (real images: use the HSV threshold).
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    segmentation: np.ndarray
+    camera: Camera
+    labels: dict[int, str] = field(default_factory=dict)
+    target_label: int | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape
+
+
+def observe_state(state: ShelfState, camera: Camera) -> Observation:
+    """Render a simulated observation of ``state``."""
+    rendering = render_state(state, camera)
+    labels = state_labels(state)
+    return Observation(rendering.rgb, rendering.depth, rendering.segmentation, camera,
+                       {label: oid for oid, label in labels.items()}, labels[state.target.id])

@@ -1,0 +1,139 @@
+"""Depth, instance segmentation and RGB images of a shelf, and target visibility.
+
+Depth is metres along the optical axis (float32); segmentation is the object's label per pixel
+with 0 for the shelf; RGB is Lambert-shaded flat colour. Visibility follows DESIGN.md §2:
+visible target pixels over the pixels of the target rendered alone on the empty shelf.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from staxbt.config import ShelfConfig
+from staxbt.render.camera import Camera
+from staxbt.render.raycast import FACE_SIDE, Hit, cast_prism, image_window, shelf_interior
+from staxbt.world.objects import ShelfObject
+from staxbt.world.state import ShelfState
+
+SHELF_LABEL = 0
+_FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1],
+                          [0, 0, 0]], dtype=float)
+_LIGHT = np.array([0.25, 1.0, 0.7]) / np.linalg.norm([0.25, 1.0, 0.7])
+_FRONT_PANEL = np.array([90, 80, 70], dtype=float)
+
+
+@dataclass(frozen=True)
+class Rendering:
+    """Images of one view: depth (H, W) float32 m, segmentation (H, W) int32, rgb (H, W, 3)."""
+
+    depth: np.ndarray
+    segmentation: np.ndarray
+    rgb: np.ndarray | None
+
+
+def state_labels(state: ShelfState) -> dict[str, int]:
+    """Segmentation label of each object: 1..N in scene order, N + 1 for the target."""
+    labels = {o.id: i + 1 for i, o in enumerate(state.objects)}
+    labels[state.target.id] = len(state.objects) + 1
+    return labels
+
+
+def render_state(state: ShelfState, camera: Camera, with_rgb: bool = True) -> Rendering:
+    """Render every object of ``state`` (target included) with :func:`state_labels`."""
+    labels = state_labels(state)
+    objects = list(state.all_objects())
+    return render(objects, [labels[o.id] for o in objects], camera, state.shelf, with_rgb)
+
+
+@lru_cache(maxsize=8)
+def _background(camera: Camera, width: float, depth: float, height: float,
+                color: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    bg_depth, face, inside = shelf_interior(camera, width, depth, height)
+    shade = _shade(_FACE_NORMALS[face])
+    rgb = np.where(inside[..., None], np.asarray(color, float) * shade[..., None], _FRONT_PANEL)
+    bg_depth.setflags(write=False)
+    rgb = rgb.astype(np.uint8)
+    rgb.setflags(write=False)
+    return bg_depth, rgb
+
+
+def shelf_background(camera: Camera, shelf: ShelfConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Depth (float64) and RGB of the empty shelf (read-only, cached)."""
+    return _background(camera, shelf.width, shelf.depth, shelf.height, tuple(shelf.color))
+
+
+def _shade(normals: np.ndarray) -> np.ndarray:
+    return 0.45 + 0.55 * np.clip(normals @ _LIGHT, 0.0, 1.0)
+
+
+def render(objects: Sequence[ShelfObject], labels: Sequence[int], camera: Camera,
+           shelf: ShelfConfig, with_rgb: bool = True) -> Rendering:
+    """Z-buffer the exact ray hits of ``objects`` over the empty shelf."""
+    bg_depth, bg_rgb = shelf_background(camera, shelf)
+    depth = bg_depth.copy()
+    seg = np.zeros(depth.shape, np.int32)
+    rgb = bg_rgb.copy() if with_rgb else None
+    for obj, label in zip(objects, labels, strict=True):
+        hit = cast_prism(obj.prism, camera)
+        if hit is None:
+            continue
+        window = (slice(hit.r0, hit.r1), slice(hit.c0, hit.c1))
+        nearer = hit.depth < depth[window]
+        if not nearer.any():
+            continue
+        depth[window] = np.where(nearer, hit.depth, depth[window])
+        seg[window] = np.where(nearer, label, seg[window])
+        if rgb is not None:
+            colour = np.asarray(obj.color, float) * _hit_shade(hit)[..., None]
+            rgb[window] = np.where(nearer[..., None], colour.astype(np.uint8), rgb[window])
+    return Rendering(depth.astype(np.float32), seg, rgb)
+
+
+def _hit_shade(hit: Hit) -> np.ndarray:
+    normals = _FACE_NORMALS[hit.face]
+    if hit.normal_x is not None:
+        side = hit.face == FACE_SIDE
+        normals = normals.copy()
+        normals[..., 0] = np.where(side, hit.normal_x, normals[..., 0])
+        normals[..., 1] = np.where(side, hit.normal_y, normals[..., 1])
+    return _shade(normals)
+
+
+def silhouette(obj: ShelfObject, camera: Camera) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    """The object's pixels when rendered alone: its window and a boolean mask of it."""
+    hit = cast_prism(obj.prism, camera)
+    if hit is None:
+        return (0, 0, 0, 0), np.zeros((0, 0), bool)
+    return (hit.r0, hit.r1, hit.c0, hit.c1), np.isfinite(hit.depth)
+
+
+def target_visibility(state: ShelfState, camera: Camera) -> float:
+    """Fraction of the target's pixels (rendered alone) that the other objects leave visible."""
+    target = cast_prism(state.target.prism, camera)
+    if target is None:
+        return 0.0
+    window = (slice(target.r0, target.r1), slice(target.c0, target.c1))
+    bg_depth, _ = shelf_background(camera, state.shelf)
+    alone = target.depth < bg_depth[window]
+    total = int(alone.sum())
+    if total == 0:
+        return 0.0
+    nearest = np.full(target.depth.shape, np.inf)
+    win = (target.r0, target.r1, target.c0, target.c1)
+    for obj in state.objects:
+        own = image_window(obj.prism, camera)
+        if own is None or not _windows_meet(own, win):
+            continue
+        hit = cast_prism(obj.prism, camera, window=win)
+        if hit is not None:
+            nearest = np.minimum(nearest, hit.depth)
+    visible = alone & (target.depth < nearest)
+    return float(visible.sum()) / total
+
+
+def _windows_meet(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
+    return a[0] < b[1] and b[0] < a[1] and a[2] < b[3] and b[2] < a[3]
