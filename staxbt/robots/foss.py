@@ -1,0 +1,46 @@
+"""``foss``: the first-order shelf simulator as a robot.
+
+It holds the exact geometric state, renders observations with the project's ray caster and
+executes actions as the collision-checked rigid moves of :mod:`staxbt.world.first_order`.
+"""
+
+from __future__ import annotations
+
+from staxbt.config import Config
+from staxbt.render.camera import Camera
+from staxbt.render.observation import Observation, observe_state
+from staxbt.render.renderer import target_visibility
+from staxbt.robots.base import Outcome
+from staxbt.world.action import Action
+from staxbt.world.first_order import apply_action
+from staxbt.world.scene import Scene
+from staxbt.world.state import ShelfState
+
+
+class FossRobot:
+    """First-order simulator with the :class:`~staxbt.robots.base.Robot` interface."""
+
+    name = "foss"
+
+    def __init__(self, config: Config, scene: Scene) -> None:
+        self.config = config
+        self.camera = Camera.from_config(config.camera)
+        self.state: ShelfState = scene.state
+        self.history: list[tuple[Action, Outcome]] = []
+
+    def observe(self) -> Observation:
+        return observe_state(self.state, self.camera)
+
+    def execute(self, action: Action) -> Outcome:
+        result = apply_action(self.state, action, self.config.actions)
+        self.state = result.state
+        outcome = Outcome(result.status, result.reason, blocked_by=result.blocked_by)
+        self.history.append((action, outcome))
+        return outcome
+
+    def reset_arm(self) -> Outcome:
+        return Outcome("done", "foss has no arm to reset")
+
+    def true_visibility(self) -> float:
+        """Ground-truth visibility (for evaluation only; policies never call this)."""
+        return target_visibility(self.state, self.camera)

@@ -1,0 +1,126 @@
+"""The first-order model: each move and each refusal on hand-built shelves."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from staxbt.config import DEFAULT
+from staxbt.world.action import Action
+from staxbt.world.first_order import apply_action
+
+from helpers import box, cyl, make_state, target_at
+
+P = DEFAULT.actions
+
+
+def run(state, action):
+    return apply_action(state, action, P)
+
+
+def test_push_moves_the_requested_distance_when_free():
+    state = make_state([box("a", (0.1, 0.1, 0.1), (0.0, 0.0, 0.0))])
+    result = run(state, Action("push", "a", dx=0.12))
+    assert result.status == "done"
+    assert result.state.get("a").position == pytest.approx((0.12, 0.0, 0.0))
+
+
+def test_push_stops_at_first_contact_with_a_hidden_object():
+    a = box("a", (0.1, 0.1, 0.1), (0.0, 0.0, 0.0))
+    target = target_at(0.2, 0.0)  # its face at x = 0.17: 0.12 of free travel
+    result = run(make_state([a], target=target), Action("push", "a", dx=0.3))
+    assert result.status == "stopped" and result.blocked_by == "target"
+    assert result.state.get("a").position[0] == pytest.approx(0.12)
+
+
+def test_push_stops_at_the_wall_and_never_leaves_the_shelf():
+    a = box("a", (0.1, 0.1, 0.1), (-0.2, 0.0, 0.0))
+    result = run(make_state([a]), Action("push", "a", dx=-0.5))
+    assert result.status == "stopped" and result.blocked_by == "wall"
+    assert result.state.get("a").position[0] == pytest.approx(-0.35)
+
+
+def test_cylinder_push_touches_a_box_corner_where_geometry_says():
+    c = cyl("c", 0.05, 0.1, (0.0, 0.0, 0.0))
+    b = box("b", (0.1, 0.1, 0.1), (0.2, 0.08, 0.0))  # its corner at (0.15, 0.03)
+    result = run(make_state([c, b]), Action("push", "c", dx=0.2))
+    # The circle touches the corner when its centre is sqrt(0.05^2 - 0.03^2) = 0.04 left of it.
+    assert result.state.get("c").position[0] == pytest.approx(0.15 - 0.04, abs=1e-5)
+    assert result.blocked_by == "b"
+
+
+def test_push_refused_for_a_stack_base_and_for_a_stacked_object():
+    base = box("base", (0.12, 0.12, 0.1), (0.0, 0.0, 0.0))
+    top = box("top", (0.08, 0.08, 0.05), (0.0, 0.0, 0.1))
+    state = make_state([base, top], support={"top": "base"})
+    refused = run(state, Action("push", "base", dx=0.1))
+    assert refused.status == "refused" and "top rests on base" in refused.reason
+    assert refused.state is state
+    refused = run(state, Action("push", "top", dx=0.1))
+    assert refused.status == "refused" and "not on the floor" in refused.reason
+
+
+def _suction(kind, oid, dx, dy, dz, support, lift, place):
+    return Action(kind, oid, dx=dx, dy=dy, dz=dz, support=support, lift_height=lift,
+                  place_height=place)
+
+
+def test_rearrange_lifts_over_a_short_object_in_front():
+    a = box("a", (0.08, 0.08, 0.15), (0.0, -0.1, 0.0))
+    short = box("short", (0.1, 0.05, 0.06), (0.0, 0.15, 0.0))
+    state = make_state([a, short])
+    too_low = run(state, _suction("rearrange", "a", 0.25, -0.05, 0.0, "floor", 0.03, 0.0))
+    assert too_low.status == "refused" and too_low.blocked_by == "short"
+    assert "pull out" in too_low.reason
+    ok = run(state, _suction("rearrange", "a", -0.25, -0.05, 0.0, "floor", 0.065, 0.0))
+    assert ok.status == "done"
+    assert ok.state.get("a").position == pytest.approx((-0.25, -0.15, 0.0))
+
+
+def test_destack_to_the_floor_and_restack_onto_another_object():
+    base = box("base", (0.14, 0.14, 0.1), (0.0, 0.0, 0.0))
+    top = cyl("top", 0.05, 0.08, (0.0, 0.0, 0.1))
+    other = box("other", (0.12, 0.12, 0.05), (-0.25, 0.0, 0.0))
+    state = make_state([base, top, other], support={"top": "base"})
+    down = run(state, _suction("destack", "top", 0.25, 0.0, -0.1, "floor", 0.1, 0.0))
+    assert down.status == "done" and down.state.support["top"] == "floor"
+    assert down.state.get("top").position == pytest.approx((0.25, 0.0, 0.0))
+    up = run(state, _suction("stack", "top", -0.25, 0.0, -0.05, "other", 0.1, 0.05))
+    assert up.status == "done" and up.state.support["top"] == "other"
+    assert up.state.is_top("base") and not up.state.is_top("other")
+
+
+def test_grasp_refused_when_a_taller_object_blocks_the_tool():
+    a = box("a", (0.08, 0.08, 0.08), (0.0, -0.1, 0.0))
+    tall = box("tall", (0.1, 0.05, 0.2), (0.0, 0.1, 0.0))
+    result = run(make_state([a, tall]), _suction("rearrange", "a", 0.2, 0, 0, "floor", 0.2, 0))
+    assert result.status == "refused" and result.reason.startswith("grasp: collides with tall")
+
+
+def test_placement_breaking_a_stack_rule_is_refused():
+    big = box("big", (0.14, 0.14, 0.1), (0.2, 0.0, 0.0))
+    small = box("small", (0.06, 0.06, 0.1), (-0.2, 0.0, 0.0))
+    state = make_state([big, small])
+    result = run(state, _suction("stack", "big", -0.4, 0.0, 0.1, "small", 0.0, 0.1))
+    assert result.status == "refused" and "stack rule" in result.reason
+    assert "footprint" in result.reason
+    assert result.state is state
+
+
+def test_refused_when_the_tool_would_pass_the_ceiling():
+    base = box("base", (0.14, 0.14, 0.2), (0.0, 0.0, 0.0))
+    top = box("top", (0.1, 0.1, 0.18), (0.0, 0.0, 0.2))
+    state = make_state([base, top], support={"top": "base"})
+    result = run(state, _suction("destack", "top", 0.25, 0.0, -0.2, "floor", 0.3, 0.0))
+    assert result.status == "refused" and "ceiling" in result.reason
+
+
+def test_the_target_and_unknown_objects_are_never_moved():
+    state = make_state([box("a", (0.1, 0.1, 0.1), (0.0, 0.0, 0.0))])
+    assert run(state, Action("push", "target", dx=0.1)).status == "refused"
+    assert run(state, Action("push", "ghost", dx=0.1)).status == "refused"
+    bad = run(state, Action("push", "a", dx=math.nan))
+    assert bad.status == "refused" and "not finite" in bad.reason
+    low = run(state, _suction("rearrange", "a", 0.2, 0.0, 0.0, "floor", -0.1, 0.0))
+    assert low.status == "refused" and "malformed" in low.reason
