@@ -1,0 +1,27 @@
+"""Shared benchmark helpers: pin to one core and time a callable robustly."""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from collections.abc import Callable
+
+
+def one_core() -> None:
+    """Run on a single CPU core with single-threaded numerical libraries."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def per_second(fn: Callable[[], object], repeat: int, rounds: int = 5) -> float:
+    """Best-of-rounds median rate (calls per second) of ``fn``."""
+    rates = []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(repeat):
+            fn()
+        rates.append(repeat / (time.perf_counter() - start))
+    return statistics.median(rates)
