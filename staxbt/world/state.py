@@ -76,6 +76,8 @@ class ShelfState:
         """The objects beneath ``object_id``, nearest first, down to the floor object."""
         chain, current = [], self.support[object_id]
         while current != FLOOR:
+            if current == object_id or current in chain:
+                raise StackRuleError(object_id, "support", "the support tree has a cycle")
             chain.append(current)
             current = self.support[current]
         return chain
@@ -159,11 +161,11 @@ class ShelfState:
             return
         try:
             chain = self.below(obj.id)
-        except (KeyError, RecursionError):
+        except KeyError:
             yield StackRuleError(obj.id, "support", "the support tree does not reach the floor")
             return
-        if obj.id in chain:
-            yield StackRuleError(obj.id, "support", "the support tree has a cycle")
+        except StackRuleError as exc:
+            yield exc
             return
         base = self.get(support)
         if abs(obj.bottom - base.top) > tol:
