@@ -61,19 +61,22 @@ def test_push_refused_for_a_stack_base_and_for_a_stacked_object():
     assert refused.status == "refused" and "not on the floor" in refused.reason
 
 
-def _suction(kind, oid, dx, dy, dz, support, lift, place):
-    return Action(kind, oid, dx=dx, dy=dy, dz=dz, support=support, lift_height=lift,
-                  place_height=place)
+def _suction(state, kind, oid, dx, dy, support, lift, place, cup=None):
+    """A suction action gripping the top-face centre; lift/place are cup heights."""
+    o = state.get(oid)
+    q = cup or (o.position[0], o.position[1], o.top)
+    return Action(kind, oid, dx=dx, dy=dy, support=support, lift_z=lift, place_z=place, q=q)
 
 
 def test_rearrange_lifts_over_a_short_object_in_front():
     a = box("a", (0.08, 0.08, 0.15), (0.0, -0.1, 0.0))
     short = box("short", (0.1, 0.05, 0.06), (0.0, 0.15, 0.0))
     state = make_state([a, short])
-    too_low = run(state, _suction("rearrange", "a", 0.25, -0.05, 0.0, "floor", 0.03, 0.0))
+    # Hanging 0.15 m below the cup, the box clears the 0.06 m one only with the cup above 0.21.
+    too_low = run(state, _suction(state, "rearrange", "a", -0.25, -0.05, "floor", 0.18, 0.16))
     assert too_low.status == "refused" and too_low.blocked_by == "short"
-    assert "pull out" in too_low.reason
-    ok = run(state, _suction("rearrange", "a", -0.25, -0.05, 0.0, "floor", 0.065, 0.0))
+    assert too_low.reason.startswith("pull out")
+    ok = run(state, _suction(state, "rearrange", "a", -0.25, -0.05, "floor", 0.22, 0.16))
     assert ok.status == "done"
     assert ok.state.get("a").position == pytest.approx((-0.25, -0.15, 0.0))
 
@@ -83,26 +86,36 @@ def test_destack_to_the_floor_and_restack_onto_another_object():
     top = cyl("top", 0.05, 0.08, (0.0, 0.0, 0.1))
     other = box("other", (0.12, 0.12, 0.05), (-0.25, 0.0, 0.0))
     state = make_state([base, top, other], support={"top": "base"})
-    down = run(state, _suction("destack", "top", 0.25, 0.0, -0.1, "floor", 0.1, 0.0))
+    down = run(state, _suction(state, "destack", "top", 0.25, 0.0, "floor", 0.2, 0.1))
     assert down.status == "done" and down.state.support["top"] == "floor"
     assert down.state.get("top").position == pytest.approx((0.25, 0.0, 0.0))
-    up = run(state, _suction("stack", "top", -0.25, 0.0, -0.05, "other", 0.1, 0.05))
+    up = run(state, _suction(state, "stack", "top", -0.25, 0.0, "other", 0.2, 0.15))
     assert up.status == "done" and up.state.support["top"] == "other"
+    assert up.state.get("top").position == pytest.approx((-0.25, 0.0, 0.05))  # settled on it
     assert up.state.is_top("base") and not up.state.is_top("other")
 
 
 def test_grasp_refused_when_a_taller_object_blocks_the_tool():
     a = box("a", (0.08, 0.08, 0.08), (0.0, -0.1, 0.0))
     tall = box("tall", (0.1, 0.05, 0.2), (0.0, 0.1, 0.0))
-    result = run(make_state([a, tall]), _suction("rearrange", "a", 0.2, 0, 0, "floor", 0.2, 0))
+    state = make_state([a, tall])
+    result = run(state, _suction(state, "rearrange", "a", 0.2, 0, "floor", 0.45, 0.1))
     assert result.status == "refused" and result.reason.startswith("grasp: collides with tall")
+
+
+def test_the_cup_must_land_on_the_top_face():
+    a = box("a", (0.08, 0.08, 0.08), (0.0, -0.1, 0.0))
+    state = make_state([a])
+    miss = _suction(state, "rearrange", "a", 0.2, 0, "floor", 0.1, 0.1, cup=(0.05, -0.1, 0.08))
+    result = run(state, miss)
+    assert result.status == "refused" and "misses the top face" in result.reason
 
 
 def test_placement_breaking_a_stack_rule_is_refused():
     big = box("big", (0.14, 0.14, 0.1), (0.2, 0.0, 0.0))
     small = box("small", (0.06, 0.06, 0.1), (-0.2, 0.0, 0.0))
     state = make_state([big, small])
-    result = run(state, _suction("stack", "big", -0.4, 0.0, 0.1, "small", 0.0, 0.1))
+    result = run(state, _suction(state, "stack", "big", -0.4, 0.0, "small", 0.12, 0.22))
     assert result.status == "refused" and "stack rule" in result.reason
     assert "footprint" in result.reason
     assert result.state is state
@@ -112,7 +125,7 @@ def test_refused_when_the_tool_would_pass_the_ceiling():
     base = box("base", (0.14, 0.14, 0.2), (0.0, 0.0, 0.0))
     top = box("top", (0.1, 0.1, 0.18), (0.0, 0.0, 0.2))
     state = make_state([base, top], support={"top": "base"})
-    result = run(state, _suction("destack", "top", 0.25, 0.0, -0.2, "floor", 0.3, 0.0))
+    result = run(state, _suction(state, "destack", "top", 0.25, 0.0, "floor", 0.48, 0.2))
     assert result.status == "refused" and "ceiling" in result.reason
 
 
@@ -122,5 +135,5 @@ def test_the_target_and_unknown_objects_are_never_moved():
     assert run(state, Action("push", "ghost", dx=0.1)).status == "refused"
     bad = run(state, Action("push", "a", dx=math.nan))
     assert bad.status == "refused" and "not finite" in bad.reason
-    low = run(state, _suction("rearrange", "a", 0.2, 0.0, 0.0, "floor", -0.1, 0.0))
-    assert low.status == "refused" and "malformed" in low.reason
+    low = run(state, _suction(state, "rearrange", "a", 0.2, 0.0, "floor", 0.05, 0.1))
+    assert low.status == "refused" and "below its top" in low.reason

@@ -3,11 +3,12 @@
 A push slides an object standing on the floor along ±x by ``dx``. A suction action lifts a
 stack top (or a lone object) by its top face, pulls it out of the shelf along +y, translates it
 in x and z, pushes it in at the destination and lowers it onto ``support``. The displacement
-(dx, dy, dz) is that of the object's bottom centre (metres); ``lift_height`` and
-``place_height`` are the absolute heights of the object's bottom while it is pulled out and
-pushed in, chosen so that it passes over what stands in front of it. ``q`` is the bluction
-tool's first contact point in the shelf frame: the centre of the top face for suction, the
-middle of the side face for a push.
+(dx, dy, dz) is that of the object (metres; dz as perception estimates it: the object is
+lowered until it meets its support). ``q`` is the bluction tool's first contact point in the
+shelf frame: where the suction cup meets the top face, or the middle of the face a push blade
+meets. ``lift_z`` and ``place_z`` are the absolute heights of the suction cup while the object
+is pulled out and pushed in, chosen so that the object hanging below passes over what stands in
+front of it; the cup moves by (dx, dy) with the object.
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ class Action:
     dy: float = 0.0
     dz: float = 0.0
     support: str = FLOOR
-    lift_height: float = 0.0
-    place_height: float = 0.0
+    lift_z: float = 0.0
+    place_z: float = 0.0
     q: tuple[float, float, float] = (0.0, 0.0, 0.0)
     columns: tuple[int, int] | None = None  # [l, r] inclusive, of the moved object's silhouette
 

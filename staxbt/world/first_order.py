@@ -55,18 +55,15 @@ def apply_action(state: ShelfState, action: Action, params: ActionConfig) -> Mov
     return _suction(state, obj, action, params)
 
 
-def push_free_distance(state: ShelfState, obj: ShelfObject, direction: int,
-                       params: ActionConfig) -> tuple[float, str]:
-    """How far ``obj`` slides along ``direction`` before a contact, and what it touches."""
-    p = obj.prism
-    xmin, xmax = state.shelf.x_range
-    best, by = (xmax - p.x1, "wall") if direction > 0 else (p.x0 - xmin, "wall")
-    for other in state.all_objects():
-        if other.id == obj.id:
-            continue
-        d = free_distance_x(p, other.prism, direction, params.contact_tolerance)
+def push_free_distance(prism: Prism, obstacles: list[tuple[str, Prism]], shelf: ShelfConfig,
+                       direction: int, tol: float) -> tuple[float, str]:
+    """How far ``prism`` slides along ``direction`` in x before a contact, and with what."""
+    xmin, xmax = shelf.x_range
+    best, by = (xmax - prism.x1, "wall") if direction > 0 else (prism.x0 - xmin, "wall")
+    for oid, other in obstacles:
+        d = free_distance_x(prism, other, direction, tol)
         if d < best:
-            best, by = d, other.id
+            best, by = d, oid
     return max(best, 0.0), by
 
 
@@ -74,74 +71,98 @@ def _push(state: ShelfState, obj: ShelfObject, action: Action,
           params: ActionConfig) -> MoveResult:
     if state.support[obj.id] != FLOOR:
         return MoveResult(state, "refused", f"{obj.id} is not on the floor: only floor objects "
-                          "are pushed")
+                          "are pushed", blocked_by=state.support[obj.id])
     if action.dx == 0.0:
         return MoveResult(state, "refused", "a push needs a non-zero dx")
     direction = 1 if action.dx > 0 else -1
-    free, by = push_free_distance(state, obj, direction, params)
+    others = [(o.id, o.prism) for o in state.all_objects() if o.id != obj.id]
+    free, by = push_free_distance(obj.prism, others, state.shelf, direction,
+                                  params.contact_tolerance)
     distance = min(abs(action.dx), free)
     x, y, z = obj.position
-    new_state = state.with_moved(obj.id, (x + direction * distance, y, z), FLOOR)
+    try:
+        new_state = state.with_moved(obj.id, (x + direction * distance, y, z), FLOOR)
+    except StackRuleError as exc:  # a contact the sliding test missed: refuse, never raise
+        return MoveResult(state, "refused", f"push ends in a collision: {exc}")
     if distance < abs(action.dx) - 1e-9:
         return MoveResult(new_state, "stopped", f"stopped after {distance:.3f} m by contact "
                           f"with {by}", blocked_by=by)
     return MoveResult(new_state, "done")
 
 
-def suction_path(obj: ShelfObject, action: Action, shelf: ShelfConfig,
+def suction_path(obj: ShelfObject, action: Action, rest_bottom: float, shelf: ShelfConfig,
                  params: ActionConfig) -> list[tuple[str, Prism]]:
-    """Every volume the object and the tool pass through, named by the motion it belongs to."""
+    """Every volume the object and the tool pass through, named by the motion it belongs to.
+
+    The object hangs below the cup at (q_x, q_y); the tool's arm runs from the cup to the
+    opening, ``tool_clearance`` thick. ``rest_bottom`` is where the object comes to rest:
+    lowered until it meets its support.
+    """
     c, h, tw = params.tool_clearance, obj.height, params.tool_width
     out_y = shelf.depth / 2 + params.pull_out_margin
     start = obj.prism
-    end = start.shifted(action.dx, action.dy, action.dz)
-    lift, place = action.lift_height, action.place_height
+    end = start.shifted(action.dx, action.dy, rest_bottom - start.z0)
+    cup0 = (action.q[0], action.q[1])
+    cup1 = (action.q[0] + action.dx, action.q[1] + action.dy)
+    lift, place = action.lift_z, action.place_z
 
-    def corridor(p: Prism, z0: float, z1: float) -> Prism:
-        cx, cy = p.centre
-        return box(cx - tw / 2, cx + tw / 2, cy, out_y, z0, z1)
+    def arm(cup: tuple[float, float], z0: float, z1: float) -> Prism:
+        return box(cup[0] - tw / 2, cup[0] + tw / 2, cup[1], out_y, z0, z1)
 
-    path = [("grasp", corridor(start, start.z1, start.z1 + c))]
-    path += [("lift", s) for s in sweep(start, dz=lift - start.z0)]
-    path.append(("lift", corridor(start, start.z1, lift + h + c)))
-    raised = start.with_z(lift, lift + h)
+    path = [("grasp", arm(cup0, start.z1, start.z1 + c))]
+    path += [("lift", s) for s in sweep(start, dz=lift - start.z1)]
+    path.append(("lift", arm(cup0, start.z1, lift + c)))
+    raised = start.with_z(lift - h, lift)
     path += [("pull out", s) for s in sweep(raised, dy=out_y - raised.y0)]
-    path.append(("pull out", corridor(start, lift + h, lift + h + c)))
-    entering = end.with_z(place, place + h)
+    path.append(("pull out", arm(cup0, lift, lift + c)))
+    entering = end.with_z(place - h, place)
     path += [("push in", s) for s in sweep(entering, dy=out_y - entering.y0)]
-    path.append(("push in", corridor(end, place + h, place + h + c)))
-    path += [("lower", s) for s in sweep(end, dz=place - end.z0)]
-    path.append(("retract", corridor(end, end.z1, place + h + c)))
+    path.append(("push in", arm(cup1, place, place + c)))
+    path += [("lower", s) for s in sweep(end, dz=place - end.z1)]
+    path.append(("lower", arm(cup1, end.z1, place + c)))  # the arm comes down too
+    path.append(("retract", arm(cup1, end.z1, end.z1 + c)))
     return path
 
 
 def _suction(state: ShelfState, obj: ShelfObject, action: Action,
              params: ActionConfig) -> MoveResult:
     shelf, tol = state.shelf, params.contact_tolerance
-    final_bottom = obj.bottom + action.dz
-    if action.lift_height < obj.bottom - tol or action.place_height < final_bottom - tol:
-        return MoveResult(state, "refused", "malformed suction action: carry heights below the "
-                          "object")
-    headroom = max(obj.top, action.lift_height + obj.height,
-                   action.place_height + obj.height) + params.tool_clearance
+    if action.support != FLOOR and action.support not in state.ids:
+        return MoveResult(state, "refused", f"no object {action.support!r} to place onto")
+    if not _on_top_face(obj, action.q[0], action.q[1]):
+        return MoveResult(state, "refused", f"the suction cup misses the top face of {obj.id}")
+    # Lowered until it meets its support: the true top, whatever height the action assumed.
+    rest_bottom = 0.0 if action.support == FLOOR else state.get(action.support).top
+    if action.lift_z < obj.top + tol or action.place_z < rest_bottom + obj.height + tol:
+        return MoveResult(state, "refused", "the object would not clear what it rests on: the "
+                          "cup heights are below its top")
+    headroom = max(action.lift_z, action.place_z) + params.tool_clearance
     if headroom > shelf.height + tol:
         return MoveResult(state, "refused", f"the tool needs {headroom:.3f} m of height, above "
                           f"the ceiling at {shelf.height:.2f} m")
     others = [o for o in state.all_objects() if o.id != obj.id]
-    for motion, solid in suction_path(obj, action, shelf, params):
+    for motion, solid in suction_path(obj, action, rest_bottom, shelf, params):
         for other in others:
             if collide(solid, other.prism, tol):
                 return MoveResult(state, "refused", f"{motion}: collides with {other.id}",
                                   blocked_by=other.id)
-    x, y, z = obj.position
+    x, y, _ = obj.position
     try:
-        new_state = state.with_moved(obj.id, (x + action.dx, y + action.dy, z + action.dz),
+        new_state = state.with_moved(obj.id, (x + action.dx, y + action.dy, rest_bottom),
                                      action.support)
     except StackRuleError as exc:
         return MoveResult(state, "refused", f"placement breaks a stack rule: {exc}")
     return MoveResult(new_state, "done")
 
 
+def _on_top_face(obj: ShelfObject, x: float, y: float) -> bool:
+    p = obj.prism
+    if p.circle:
+        cx, cy = p.centre
+        return (x - cx) ** 2 + (y - cy) ** 2 <= p.radius**2
+    return p.x0 <= x <= p.x1 and p.y0 <= y <= p.y1
+
+
 def _is_finite(action: Action) -> bool:
-    return all(math.isfinite(v) for v in (action.dx, action.dy, action.dz, action.lift_height,
-                                          action.place_height))
+    return all(math.isfinite(v) for v in (action.dx, action.dy, action.dz, action.lift_z,
+                                          action.place_z, *action.q))

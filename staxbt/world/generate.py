@@ -184,7 +184,8 @@ class _SceneBuilder:
                                                else min(bw, bd) / 2))
             if r_hi < oc.cylinder_radius[0]:
                 return None
-            r = _mm(self.draw.uniform(oc.cylinder_radius[0], r_hi) - 1e-4)
+            r = _mm(max(self.draw.uniform(oc.cylinder_radius[0], r_hi) - 1e-4,
+                           oc.cylinder_radius[0]))
             w = d = 2 * r
         else:
             size = self._cuboid_on(base)
@@ -211,12 +212,13 @@ class _SceneBuilder:
             w_hi = min(oc.cuboid_width[1], base.size[0])
             if w_hi < oc.cuboid_width[0]:
                 return None
-            w = _mm(self.draw.uniform(oc.cuboid_width[0], w_hi) - 1e-4)
+            w = _mm(max(self.draw.uniform(oc.cuboid_width[0], w_hi) - 1e-4, oc.cuboid_width[0]))
             d_fit = base.size[1]
         d_hi = min(oc.cuboid_depth[1], d_fit)
         if d_hi < oc.cuboid_depth[0]:
             return None
-        return w, _mm(self.draw.uniform(oc.cuboid_depth[0], d_hi) - 1e-4)
+        return w, _mm(max(self.draw.uniform(oc.cuboid_depth[0], d_hi) - 1e-4,
+                          oc.cuboid_depth[0]))
 
     @staticmethod
     def _slack(base: ShelfObject, w: float, d: float) -> tuple[float, float]:

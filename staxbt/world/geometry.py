@@ -114,7 +114,11 @@ def free_distance_x(moving: Prism, obstacle: Prism, direction: int, tol: float) 
     if footprints_overlap(moving, obstacle, tol):
         return 0.0
     gap = _contact_gap(moving, obstacle, tol)
-    return math.inf if gap is None or gap < -tol else max(gap, 0.0)
+    if gap is None:
+        return math.inf
+    if gap < 0.0:  # touching (within tol) or behind: it blocks only if it lies ahead
+        return 0.0 if obstacle.centre[0] > moving.centre[0] else math.inf
+    return gap
 
 
 def _mirror_x(p: Prism) -> Prism:
@@ -127,24 +131,25 @@ def _contact_gap(a: Prism, b: Prism, tol: float) -> float | None:
         if min(a.y1, b.y1) - max(a.y0, b.y0) <= tol:
             return None
         return b.x0 - a.x1
+    # Shapes that pass within ``tol`` of each other slide by; the others stop at exact contact.
     if a.circle and b.circle:
         (ax, ay), (bx, by) = a.centre, b.centre
-        reach = a.radius + b.radius - tol
+        reach = a.radius + b.radius
         dy = abs(ay - by)
-        if dy >= reach:
+        if dy >= reach - tol:
             return None
         return (bx - ax) - math.sqrt(reach**2 - dy**2)
     if a.circle:  # a circle sliding into a rectangle
         cx, cy = a.centre
         dy = max(b.y0 - cy, 0.0, cy - b.y1)
-        r = a.radius - tol
-        if dy >= r:
+        r = a.radius
+        if dy >= r - tol:
             return None
         return b.x0 - (cx + math.sqrt(r**2 - dy**2))
     cx, cy = b.centre  # a rectangle sliding into a circle
     dy = max(a.y0 - cy, 0.0, cy - a.y1)
-    r = b.radius - tol
-    if dy >= r:
+    r = b.radius
+    if dy >= r - tol:
         return None
     return (cx - math.sqrt(r**2 - dy**2)) - a.x1
 
