@@ -114,6 +114,19 @@ class ObjectConfig:
 
 
 @dataclass(frozen=True)
+class PerceptionConfig:
+    """Tolerances of the object estimates (metres; tuned to the simulator's exact depth)."""
+
+    plane_tolerance: float = 1.5e-3  # points this close to a plane lie on it
+    level_tolerance: float = 2e-4  # the points of a top face share their height this closely
+    exact_fit: float = 2e-5  # a shape fit this good is exact
+    floor_tolerance: float = 5e-3  # a bottom this low rests on the floor
+    support_tolerance: float = 1.2e-2  # a bottom this close to an object's top rests on it
+    occlusion_margin: float = 1e-3  # a neighbour this much nearer occludes
+    size_margin: float = 1e-3  # grown onto a fitted cylinder's radius for the outer bound
+
+
+@dataclass(frozen=True)
 class OccupancyConfig:
     """Geometric occupancy distribution (DESIGN.md §4)."""
 
@@ -140,7 +153,7 @@ class ActionConfig:
     # The bluction tool enters above the object's top face; it needs this much headroom.
     tool_clearance: float = 0.03
     tool_width: float = 0.05  # width (x) of the tool's corridor from the opening to the grasp
-    lift_clearance: float = 0.005  # gap kept under a carried object above what it passes over
+    lift_clearance: float = 0.01  # gap kept under a carried object above what it passes over
     pull_out_margin: float = 0.02  # a pulled-out object clears the opening by this much
     contact_tolerance: float = 1e-6  # overlaps thinner than this are touching, not colliding
 
@@ -185,6 +198,7 @@ class Config:
     camera: CameraConfig = field(default_factory=CameraConfig)
     target: TargetConfig = field(default_factory=TargetConfig)
     objects: ObjectConfig = field(default_factory=ObjectConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     actions: ActionConfig = field(default_factory=ActionConfig)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from staxbt.render.camera import Camera
-from staxbt.render.renderer import render_state, state_labels
+from staxbt.render.renderer import render_state, state_labels, target_pixel_count
 from staxbt.world.state import ShelfState
 
 
@@ -22,7 +22,9 @@ class Observation:
     rgb (H, W, 3) uint8; depth (H, W) float32 metres along the optical axis; segmentation
     (H, W) int32 with 0 for the shelf; ``labels`` names the object behind each label (the
     segmenter's track id in simulation); ``target_label`` is the target's label when the
-    segmenter knows it (simulation), else None (real images: use the HSV threshold).
+    segmenter knows it (simulation), else None (real images: use the HSV threshold);
+    ``target_pixels_alone`` is the pixel count of the target rendered alone on the empty
+    shelf, which only a simulator knows (perception estimates it otherwise).
     """
 
     rgb: np.ndarray
@@ -31,6 +33,7 @@ class Observation:
     camera: Camera
     labels: dict[int, str] = field(default_factory=dict)
     target_label: int | None = None
+    target_pixels_alone: int | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -42,4 +45,5 @@ def observe_state(state: ShelfState, camera: Camera) -> Observation:
     rendering = render_state(state, camera)
     labels = state_labels(state)
     return Observation(rendering.rgb, rendering.depth, rendering.segmentation, camera,
-                       {label: oid for oid, label in labels.items()}, labels[state.target.id])
+                       {label: oid for oid, label in labels.items()}, labels[state.target.id],
+                       target_pixel_count(state, camera))

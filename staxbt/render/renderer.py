@@ -111,6 +111,16 @@ def silhouette(obj: ShelfObject, camera: Camera) -> tuple[tuple[int, int, int, i
     return (hit.r0, hit.r1, hit.c0, hit.c1), np.isfinite(hit.depth)
 
 
+def target_pixel_count(state: ShelfState, camera: Camera) -> int:
+    """Pixels of the target rendered alone on the empty shelf (visibility's denominator)."""
+    target = cast_prism(state.target.prism, camera)
+    if target is None:
+        return 0
+    bg_depth, _ = shelf_background(camera, state.shelf)
+    window = (slice(target.r0, target.r1), slice(target.c0, target.c1))
+    return int((target.depth < bg_depth[window]).sum())
+
+
 def target_visibility(state: ShelfState, camera: Camera) -> float:
     """Fraction of the target's pixels (rendered alone) that the other objects leave visible."""
     target = cast_prism(state.target.prism, camera)
