@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from staxbt.config import DEFAULT, Config
 from staxbt.world.objects import FLOOR, ShelfObject
 from staxbt.world.state import ShelfState
@@ -26,3 +28,22 @@ def make_state(objects, target=None, support=None, config: Config = DEFAULT) -> 
     sup.update(support or {})
     sup[target.id] = FLOOR
     return ShelfState(config.shelf, tuple(objects), target, sup)
+
+
+@lru_cache(maxsize=32)
+def generated(n: int, count: int, seed: int) -> tuple:
+    """A cached set of generated scenes (tests share them instead of regenerating)."""
+    from staxbt.render.camera import Camera
+    from staxbt.render.renderer import target_visibility
+    from staxbt.world.generate import generate_scenes
+
+    camera = Camera.from_config(DEFAULT.camera)
+    return tuple(generate_scenes(n, count, seed, DEFAULT,
+                                 lambda s: target_visibility(s, camera)))
+
+
+def observe(state):
+    from staxbt.render.camera import Camera
+    from staxbt.render.observation import observe_state
+
+    return observe_state(state, Camera.from_config(DEFAULT.camera))

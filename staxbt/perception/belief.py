@@ -1,0 +1,76 @@
+"""The belief a policy reads: what perception makes of the observations so far.
+
+:func:`perceive` turns one observation (and the previous belief) into a :class:`Belief`: the
+visible objects' estimates, the target's visible pixels and visibility, the occupancy
+distributions of every aspect ratio and their history P'_t = min(P_t, P'_{t-1}).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from staxbt.config import Config
+from staxbt.perception.objects import ObservedObject, estimate_objects
+from staxbt.perception.occupancy import Occupancy, history, occupancy_model
+from staxbt.perception.visibility import target_mask, visibility
+from staxbt.render.observation import Observation
+
+
+@dataclass(frozen=True)
+class Belief:
+    """Everything a policy may know at one step (never the true state)."""
+
+    step: int
+    observation: Observation
+    objects: tuple[ObservedObject, ...]
+    target_mask: np.ndarray
+    visibility: float
+    occupancy: MappingProxyType  # aspect ratio -> Occupancy (P_t, this observation)
+    history: MappingProxyType  # aspect ratio -> 1-D P'_t
+    target_ratio: float
+    _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_by_id", {o.id: o for o in self.objects})
+
+    @property
+    def p_target(self) -> np.ndarray:
+        """P'_t of the target's aspect ratio (1-D over image columns)."""
+        return self.history[self.target_ratio]
+
+    @property
+    def target_seen(self) -> bool:
+        return bool(self.target_mask.any())
+
+    def object(self, object_id: str) -> ObservedObject:
+        return self._by_id[object_id]
+
+    def has(self, object_id: str) -> bool:
+        return object_id in self._by_id
+
+
+def perceive(observation: Observation, config: Config, previous: Belief | None = None) -> Belief:
+    """The belief after ``observation``; ``previous`` carries the occupancy history."""
+    objects = tuple(estimate_objects(observation, config))
+    mask = target_mask(observation, config.target)
+    model = occupancy_model(config, observation.camera)
+    occupancy = model.compute(observation.depth, [o.inner for o in objects], mask)
+    ratio = config.target.aspect_ratio
+    pixels_alone = observation.target_pixels_alone
+    if pixels_alone is None and mask.any():
+        pixels_alone = _expected_pixels(model, occupancy[ratio], ratio)
+    hist = {r: history(previous.history[r] if previous else None, occ.p1d)
+            for r, occ in occupancy.items()}
+    return Belief(step=previous.step + 1 if previous else 0, observation=observation,
+                  objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
+                  occupancy=MappingProxyType(occupancy), history=MappingProxyType(hist),
+                  target_ratio=ratio)
+
+
+def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:
+    """Mean silhouette size of the poses that explain the visible target."""
+    sizes = model.silhouette_pixels(ratio)[occ.possible.ravel()]
+    return float(sizes.mean()) if len(sizes) else None

@@ -1,0 +1,410 @@
+"""Estimating the visible objects from one observation.
+
+From the depth image every pixel of an object's segment becomes a 3-D point. An upright
+cylinder's depth depends on the column alone, so each column of a segment collapses to one
+floor point (x, y): a cuboid's column points lie on its front plane (y = front) or on one side
+plane (x = const), a cylinder's on a circle. The better of the two fits decides the shape.
+
+Each estimate carries two prisms: ``inner``, certainly inside the object (what was seen,
+grown to the smallest size the config allows), and ``outer``, certainly containing it (an edge
+hidden behind a nearer object extends to the largest size the config allows). Collision checks
+use ``outer``, stacking onto an object uses ``inner``, so generated actions stay safe for every
+object consistent with the observation. This is what policies may know: never the true state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from staxbt.config import Config
+from staxbt.render.camera import Camera
+from staxbt.render.observation import Observation
+from staxbt.world.geometry import Prism, box, cylinder
+from staxbt.world.objects import FLOOR
+
+
+@dataclass(frozen=True)
+class ObservedObject:
+    """One visible object as perception estimates it (shelf frame, metres).
+
+    ``shape`` is "cuboid", "cylinder" or "unknown" (too little seen to tell them apart).
+    ``support`` is "floor", the label of the visible object beneath, or None when it rests on
+    something hidden; ``support_seen`` says whether the contact itself was visible, and
+    ``might_rest_on`` lists the visible objects it may rest on instead when it was not. The
+    ``*_known`` flags say whether an extent was seen or only bounded.
+    """
+
+    label: int
+    id: str
+    shape: str
+    inner: Prism
+    outer: Prism
+    front: float
+    top: float
+    bottom: float
+    depth_known: bool
+    top_known: bool
+    x_known: tuple[bool, bool]  # (low-x edge, high-x edge)
+    support: str | int | None
+    support_seen: bool
+    might_rest_on: tuple[int, ...]  # labels it may rest on instead (contact hidden)
+    columns: tuple[int, int]  # visible mask's first and last image column
+    pixels: int
+    color: tuple[int, int, int]
+
+    @property
+    def estimate(self) -> Prism:
+        """Best single guess of the object: its inner prism (what was certainly seen)."""
+        return self.inner
+
+
+@dataclass
+class _Segment:
+    label: int
+    rows: np.ndarray
+    cols: np.ndarray
+    depth: np.ndarray
+    points: np.ndarray  # (n, 3)
+
+
+def estimate_objects(obs: Observation, config: Config,
+                     exclude: set[int] | None = None) -> list[ObservedObject]:
+    """Estimates for every labelled segment except the target's (and ``exclude``)."""
+    skip = {0} | (exclude or set())
+    if obs.target_label is not None:
+        skip.add(obs.target_label)
+    seg = obs.segmentation
+    points = obs.camera.unproject(obs.depth.astype(np.float64))
+    order = np.argsort(seg, axis=None, kind="stable")
+    flat_labels = seg.ravel()[order]
+    bounds = np.flatnonzero(np.diff(flat_labels)) + 1
+    raw: dict[int, _Segment] = {}
+    for chunk in np.split(order, bounds):
+        label = int(seg.ravel()[chunk[0]])
+        if label in skip:
+            continue
+        rows, cols = np.divmod(chunk, seg.shape[1])
+        raw[label] = _Segment(label, rows, cols, obs.depth[rows, cols].astype(np.float64),
+                              points[rows, cols])
+    shapes = {label: _fit(s, obs, config) for label, s in raw.items()}
+    return _with_supports(shapes, raw, obs, config)
+
+
+@dataclass
+class _Fit:
+    shape: str
+    inner: Prism
+    outer: Prism
+    front: float
+    top: float
+    top_known: bool
+    depth_known: bool
+    x_known: tuple[bool, bool]
+    z_low: float
+    bottom_occluded: bool
+    top_occluded: bool
+    pixel: float  # metres per pixel at the object's farthest point
+    contact: np.ndarray  # (k, 2) floor (x, y) of its lowest seen pixels
+
+
+def _column_points(s: _Segment, z_top: float, level: float) -> np.ndarray:
+    """One floor point (x, y) per image column: where the column meets the side surface.
+
+    Below the top edge every pixel of a column hits the same vertical surface point, so the
+    lowest pixel of the column stands for it, unless it lies on the top face itself.
+    """
+    keep = _col_extreme(s, low=False) & (s.points[:, 2] < z_top - level)
+    return s.points[keep][:, :2]
+
+
+def _occluded(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
+              margin: float) -> bool:
+    """Whether any picked pixel's neighbour (dr, dc) outside the segment is nearer."""
+    h, w = obs.depth.shape
+    rows, cols = s.rows[pick] + dr, s.cols[pick] + dc
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    rows, cols, own = rows[inside], cols[inside], s.depth[pick][inside]
+    other = obs.segmentation[rows, cols] != s.label
+    return bool(np.any(obs.depth[rows, cols][other] < own[other] - margin))
+
+
+def _fit(s: _Segment, obs: Observation, config: Config) -> _Fit:
+    cam, oc, pc = obs.camera, config.objects, config.perception
+    flat, level, grow = pc.plane_tolerance, pc.level_tolerance, pc.size_margin
+    x, y, z = s.points[:, 0], s.points[:, 1], s.points[:, 2]
+    z_max, y_max = float(z.max()), float(y.max())
+    on_top = (np.abs(z - z_max) < level) & (z_max < cam.position[2] - flat)
+    # Only a horizontal face puts two pixels of one column at the same height.
+    cols_on_top = s.cols[on_top]
+    has_top = len(cols_on_top) > len(np.unique(cols_on_top))
+    on_top &= has_top
+    pixel = float(s.depth.max()) / min(cam.fx, cam.fy)  # metres per pixel, at the farthest
+    occ = _Occlusion(s, obs, pc.occlusion_margin)
+    if has_top:
+        top_out, top_known = z_max + grow, True
+    elif not occ.top:
+        top_out, top_known = z_max + pixel, True
+    else:
+        top_out, top_known = config.shelf.max_stack_top, False
+    xy = _column_points(s, z_max, pc.level_tolerance)
+    shape, (cx, cy, r) = _classify(xy, config)
+    if shape == "cylinder":
+        r = float(np.clip(r, *oc.cylinder_radius))
+        return _Fit("cylinder", cylinder(cx, cy, max(r - grow, grow), 0.0, z_max),
+                    cylinder(cx, cy, r + grow, 0.0, top_out), cy + r, z_max, top_known, True,
+                    (True, True), float(z.min()), occ.bottom, occ.top, pixel, _lowest(s, pixel))
+    w_min, w_max = oc.cuboid_width[0], max(oc.cuboid_width[1], 2 * oc.cylinder_radius[1])
+    d_min, d_max = oc.cuboid_depth[0], max(oc.cuboid_depth[1], 2 * oc.cylinder_radius[1])
+    (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
+    x_lo, x_hi = float(x.min()), float(x.max())
+    if shape == "ambiguous":
+        return _ambiguous_fit(s, config, occ, pixel, top_out, top_known)
+    # Only a front face is seen at one depth over two columns and two rows (a side face's
+    # depth changes from column to column, a top face's from row to row).
+    front_rows = (np.abs(y - y_max) < flat) & ~on_top
+    front_known = (len(np.unique(s.cols[front_rows])) >= 2
+                   and len(np.unique(s.rows[front_rows])) >= 2)
+    front_out = y_max if front_known else min(y_max + d_max, ymax)
+    back_seen = float(y.min())
+    back_bound = max(_back_from_top(s, on_top, z_max, x_lo, x_hi, obs),
+                     _back_from_side(s, on_top, x_lo, x_hi, y_max, obs, flat))
+    depth_known = back_bound > -np.inf
+    in_back = min(back_seen, y_max - d_min) if front_known else back_seen
+    # The true front is at or before y_max, so the back is at most d_max behind y_max.
+    out_back = back_bound if depth_known else max(y_max - d_max, ymin)
+    # Image left is +x: a nearer left neighbour hides the high-x edge.
+    # With one edge hidden, the object still spans w_min from its seen edge (known to a pixel).
+    in_x0 = min(x_lo, x_hi + pixel - w_min) if occ.right and not occ.left else x_lo
+    in_x1 = max(x_hi, x_lo - pixel + w_min) if occ.left and not occ.right else x_hi
+    out_x0 = max(x_hi - w_max, xmin) if occ.right else x_lo - pixel
+    out_x1 = min(x_lo + w_max, xmax) if occ.left else x_hi + pixel
+    inner = box(in_x0, in_x1, max(in_back, ymin), y_max, 0.0, z_max)
+    outer = box(min(out_x0, in_x0), max(out_x1, in_x1), min(out_back, inner.y0), front_out,
+                0.0, max(top_out, z_max))
+    return _Fit("cuboid", inner, outer, y_max, z_max, top_known, depth_known and front_known,
+                (not occ.right, not occ.left), float(z.min()), occ.bottom, occ.top, pixel,
+                _lowest(s, pixel))
+
+
+def _ambiguous_fit(s: _Segment, config: Config, occ: _Occlusion, pixel: float, top_out: float,
+                   top_known: bool) -> _Fit:
+    """A segment too small to tell a box from a cylinder: bound both, certain of little.
+
+    Without a shape even a visible silhouette edge says little (a cylinder's cap is narrower
+    than the cylinder), so the outer box reaches the largest object size beyond the seen points
+    on every side; the inner prism degenerates to a seen surface point.
+    """
+    oc = config.objects
+    x, y, z = s.points[:, 0], s.points[:, 1], s.points[:, 2]
+    size = max(oc.cuboid_width[1], oc.cuboid_depth[1], 2 * oc.cylinder_radius[1])
+    (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
+    x_lo, x_hi, y_max, z_max = float(x.min()), float(x.max()), float(y.max()), float(z.max())
+    outer = box(max(x_hi - size, xmin), min(x_lo + size, xmax), max(y_max - size, ymin),
+                min(float(y.min()) + size, ymax), 0.0, max(top_out, z_max))
+    k = int(np.argmax(y))
+    inner = box(float(x[k]), float(x[k]), float(y[k]), float(y[k]), 0.0, z_max)
+    return _Fit("unknown", inner, outer, y_max, z_max, top_known, False, (False, False),
+                float(z.min()), occ.bottom, occ.top, pixel, _lowest(s, pixel))
+
+
+def _lowest(s: _Segment, pixel: float) -> np.ndarray:
+    """Floor points of the segment's lowest pixels: where it meets what it rests on."""
+    z = s.points[:, 2]
+    return s.points[z <= z.min() + pixel][:, :2]
+
+
+class _Occlusion:
+    """Which sides of a segment border a nearer object (what lies beyond them is unseen)."""
+
+    def __init__(self, s: _Segment, obs: Observation, margin: float) -> None:
+        self.left = _occluded(s, _row_extreme(s, low=True), obs, 0, -1, margin)
+        self.right = _occluded(s, _row_extreme(s, low=False), obs, 0, 1, margin)
+        self.top = _occluded(s, _col_extreme(s, low=True), obs, -1, 0, margin)
+        self.bottom = _occluded(s, _col_extreme(s, low=False), obs, 1, 0, margin)
+
+
+def _ray_reaches(s: _Segment, obs: Observation, row: int, col: int, depth: float) -> bool:
+    """Whether the ray of a pixel next to the segment passes ``depth`` without hitting it."""
+    h, w = obs.depth.shape
+    if not (0 <= row < h and 0 <= col < w) or obs.segmentation[row, col] == s.label:
+        return False
+    return bool(obs.depth[row, col] >= depth - 1e-6)
+
+
+def _back_from_top(s: _Segment, on_top: np.ndarray, z_top: float, x_lo: float, x_hi: float,
+                   obs: Observation) -> float:
+    """Lower bound of the back face's y from rays passing just above the top face."""
+    cam = obs.camera
+    px, py, pz = cam.position
+    best = -np.inf
+    for col in np.unique(s.cols[on_top]):
+        pick = on_top & (s.cols == col)
+        k = np.argmin(s.rows[pick])
+        row = int(s.rows[pick][k])
+        slope = float(cam.row_slope(row - 1))
+        if slope >= 0:
+            continue
+        depth = (z_top - pz) / slope
+        if not _ray_reaches(s, obs, row - 1, int(col), depth):
+            continue
+        x_at = px + float(cam.column_slope(int(col))) * depth
+        if x_lo <= x_at <= x_hi:  # the ray passes over the certain footprint
+            best = max(best, py - depth)
+    return best
+
+
+def _back_from_side(s: _Segment, on_top: np.ndarray, x_lo: float, x_hi: float, y_front: float,
+                    obs: Observation, flat: float) -> float:
+    """Lower bound of the back face's y from rays passing just beside the side face."""
+    cam = obs.camera
+    px, py, pz = cam.position
+    z_lo, z_hi = float(s.points[:, 2].min()), float(s.points[:, 2].max())
+    best = -np.inf
+    for x_side, step in ((x_lo, 1), (x_hi, -1)):  # image right (+u) is -x
+        on_side = (np.abs(s.points[:, 0] - x_side) < flat) & ~on_top \
+            & (s.points[:, 1] < y_front - flat)
+        if not on_side.any():
+            continue
+        col = int(s.cols[on_side].max() if step > 0 else s.cols[on_side].min())
+        slope_x = float(cam.column_slope(col + step))
+        if slope_x == 0 or (x_side - px) / slope_x <= 0:
+            continue
+        depth = (x_side - px) / slope_x
+        for row in s.rows[on_side & (s.cols == col)]:
+            z_at = pz + float(cam.row_slope(int(row))) * depth
+            if z_lo <= z_at <= z_hi and _ray_reaches(s, obs, int(row), col + step, depth):
+                best = max(best, py - depth)
+    return best
+
+
+def _row_extreme(s: _Segment, low: bool) -> np.ndarray:
+    """The first (low) or last pixel of each row of the segment."""
+    pick = np.zeros(len(s.rows), bool)
+    order = np.lexsort((s.cols if low else -s.cols, s.rows))
+    first = np.r_[True, np.diff(s.rows[order]) != 0]
+    pick[order[first]] = True
+    return pick
+
+
+def _col_extreme(s: _Segment, low: bool) -> np.ndarray:
+    """The top (low) or bottom pixel of each column of the segment."""
+    pick = np.zeros(len(s.rows), bool)
+    order = np.lexsort((s.rows if low else -s.rows, s.cols))
+    first = np.r_[True, np.diff(s.cols[order]) != 0]
+    pick[order[first]] = True
+    return pick
+
+
+def _classify(xy: np.ndarray, config: Config) -> tuple[str, tuple[float, float, float]]:
+    """"cuboid", "cylinder" or "ambiguous" from the column points, and the fitted circle.
+
+    A cuboid's column points lie exactly on its front plane or one side plane, a cylinder's
+    exactly on a circle; a segment of fewer than three columns, or one both fit about as well,
+    stays ambiguous.
+    """
+    if len(xy) < 3:
+        return "ambiguous", (0.0, 0.0, 0.0)
+    x, y = xy[:, 0], xy[:, 1]
+    off_front = np.abs(y - y.max())
+    res_box = min(float(np.max(np.minimum(off_front, np.abs(x - side))))
+                  for side in (x.min(), x.max()))
+    a = np.c_[2 * x, 2 * y, np.ones_like(x)]
+    sol, *_ = np.linalg.lstsq(a, x**2 + y**2, rcond=None)
+    cx, cy = float(sol[0]), float(sol[1])
+    r2 = float(sol[2]) + cx**2 + cy**2
+    r = float(np.sqrt(r2)) if r2 > 0 else np.inf
+    res_circle = float(np.max(np.abs(np.hypot(x - cx, y - cy) - r))) if r2 > 0 else np.inf
+    exact = config.perception.exact_fit
+    r_lo, r_hi = config.objects.cylinder_radius
+    if res_box <= exact:
+        return "cuboid", (cx, cy, r)
+    if res_circle <= exact and res_box > 2 * res_circle and 0.5 * r_lo <= r <= 1.5 * r_hi:
+        return "cylinder", (cx, cy, r)
+    return "ambiguous", (cx, cy, r)
+
+
+def _with_supports(fits: dict[int, _Fit], raw: dict[int, _Segment], obs: Observation,
+                   config: Config) -> list[ObservedObject]:
+    supports = {label: _support_of(label, fits, obs.camera, config) for label in fits}
+    h_max = max(config.objects.cuboid_height[1], config.objects.cylinder_height[1])
+    out = []
+    for label, fit in fits.items():
+        sup = supports[label]
+        z0 = fits[sup.on].top if isinstance(sup.on, int) else (
+            0.0 if sup.on == FLOOR else fit.z_low)
+        # Certainly occupied down to its lowest seen point; it reaches down to its support
+        # when the contact was seen, and at most h_max below its top when not.
+        low = min(z0, fit.z_low) if sup.seen else max(0.0, fit.top - h_max)
+        s = raw[label]
+        colour = obs.rgb[s.rows, s.cols].mean(axis=0) if obs.rgb is not None else (0, 0, 0)
+        out.append(ObservedObject(
+            label=label, id=obs.labels.get(label, f"object{label}"), shape=fit.shape,
+            inner=fit.inner.with_z(min(fit.z_low, fit.top), fit.top),
+            outer=fit.outer.with_z(min(low, z0), fit.outer.z1),
+            front=fit.front, top=fit.top, bottom=z0, depth_known=fit.depth_known,
+            top_known=fit.top_known, x_known=fit.x_known, support=sup.on,
+            support_seen=sup.seen, might_rest_on=sup.maybe,
+            columns=(int(s.cols.min()), int(s.cols.max())), pixels=len(s.rows),
+            color=tuple(int(c) for c in colour)))
+    return sorted(out, key=lambda o: o.label)
+
+
+def _inside(p: Prism, xy: np.ndarray, tol: float) -> bool:
+    """Whether every floor point lies in the prism's footprint."""
+    if p.circle:
+        cx, cy = p.centre
+        return bool(np.all(np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) <= p.radius + tol))
+    return bool(np.all((xy[:, 0] >= p.x0 - tol) & (xy[:, 0] <= p.x1 + tol)
+                       & (xy[:, 1] >= p.y0 - tol) & (xy[:, 1] <= p.y1 + tol)))
+
+
+@dataclass(frozen=True)
+class _Support:
+    on: str | int | None  # "floor", a label, or None (something hidden)
+    seen: bool  # the contact itself was in view
+    maybe: tuple[int, ...] = ()  # labels it may rest on instead, when the contact is hidden
+
+
+def _support_of(label: int, fits: dict[int, _Fit], cam: Camera, config: Config) -> _Support:
+    """What ``label`` rests on, from heights and footprints the observation makes certain.
+
+    With the camera above a candidate's top, resting on it puts the contact line in view: the
+    segment's lowest point sits on that top (within a pixel) above the candidate's certain
+    footprint, while an object standing behind shows its lowest point below it (by less than a
+    pixel when it stands close). With the camera below the top the contact hides behind the
+    candidate's front edge, so only sizes can decide; what stays open is kept in ``maybe``.
+    """
+    pc, oc = config.perception, config.objects
+    fit = fits[label]
+    if fit.z_low < pc.floor_tolerance:
+        return _Support(FLOOR, True)
+    h_min = min(oc.cuboid_height[0], oc.cylinder_height[0])
+    h_max = max(oc.cuboid_height[1], oc.cylinder_height[1])
+    eps, tol = pc.level_tolerance, pc.plane_tolerance
+    resting, maybe = [], []
+    for other, f in fits.items():
+        if other == label or fit.top - f.top < h_min - tol:
+            continue  # itself, or too tall a base for an object of at least h_min
+        if fit.inner.x0 < f.outer.x0 - tol or fit.inner.x1 > f.outer.x1 + tol:
+            continue  # sticks out beyond it in x
+        if fit.front > f.outer.y1 + tol or fit.inner.y0 < f.outer.y0 - tol:
+            continue  # reaches in front of it or behind it
+        if f.top < cam.position[2] - tol:
+            if not f.top - eps <= fit.z_low <= f.top + fit.pixel + eps:
+                continue
+            if _inside(f.inner, fit.contact, tol):  # the contact lies on the candidate's top
+                resting.append((abs(fit.z_low - f.top), other))
+            else:  # or just behind it: the sightline over its back edge looks the same
+                maybe.append(other)
+        elif fit.z_low >= f.top - eps:
+            maybe.append(other)
+    if resting:
+        return _Support(min(resting)[1], True)
+    if not fit.bottom_occluded:
+        return _Support(None, False)  # its bottom is in view yet rests on nothing seen
+    if maybe and fit.top > h_max + tol:
+        best = max(maybe, key=lambda m: fits[m].top)
+        return _Support(best, False, tuple(m for m in maybe if m != best))
+    return _Support(FLOOR, False, tuple(maybe))

@@ -1,0 +1,279 @@
+"""The geometric occupancy distribution: where the hidden target could be (DESIGN.md §4).
+
+A target pose (x, y on the floor) is *possible* when the target there would be fully hidden
+from the camera and would intersect nothing observed. The distribution is the normalised sum of
+the silhouettes of the possible poses: ``p2d[v, u]`` is the chance that pixel (v, u) would show
+the target if the occluders were removed (uniform over the possible poses of a grid), and
+``p1d[u]`` its sum over rows.
+
+The hidden test is exact for the pixel-centre rays the renderer uses. The camera is level, so
+each image column is a vertical plane: a pose's footprint cuts column u's plane in a chord
+[d_in, d_out] of depths, and the target at that pose would be seen in column u exactly when
+
+* a ray steep enough to be below the target's top at d_in reaches past d_in (observed depth
+  > d_in): a suffix maximum of the depth over rows answers it in O(1); or
+* a ray that descends to the top plane z = h inside the chord ends below that plane (observed
+  point lower than h): a "next row below h" table answers it in O(1).
+
+Everything that depends only on the camera and the pose grid (chords, row bands, silhouette
+rows) is computed once per config; an observation costs a few gathers per (pose, column).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from staxbt.config import Config
+from staxbt.render.camera import Camera
+from staxbt.world.geometry import Prism
+
+_EPS = 1e-5  # m: ties between observed and target depth count as hidden
+_COLLAPSE_SLACK = 2  # pixels around a visible target that may belong to it
+_COVERAGE = 0.95  # an explaining pose covers this share of the best pose's target pixels
+
+
+@dataclass(frozen=True)
+class Occupancy:
+    """The distribution for one target aspect ratio (height : width)."""
+
+    aspect_ratio: float
+    p2d: np.ndarray  # (H, W) float64
+    p1d: np.ndarray  # (W,) float64
+    possible: np.ndarray  # (ny, nx) bool over the pose grid
+    collapsed: bool  # the target was partly visible and the poses had to explain it
+
+    @property
+    def n_possible(self) -> int:
+        return int(self.possible.sum())
+
+
+@dataclass(frozen=True)
+class _Entries:
+    """One row per (pose, column) pair where the pose's footprint meets the column's plane."""
+
+    pose: np.ndarray  # index into the flattened (ny, nx) pose grid
+    col: np.ndarray
+    d_in: np.ndarray
+    d_out: np.ndarray
+
+
+class OccupancyModel:
+    """Pose grid and camera geometry, precomputed once; :meth:`compute` per observation."""
+
+    def __init__(self, config: Config, camera: Camera) -> None:
+        self.config = config
+        self.camera = camera
+        t = config.target
+        self.width, self.depth = t.width, t.depth
+        self.heights = {r: t.width * r for r in config.occupancy.aspect_ratios}
+        (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
+        self.xs = _grid(xmin + t.width / 2, xmax - t.width / 2, config.occupancy.pose_step_x)
+        self.ys = _grid(ymin + t.depth / 2, ymax - t.depth / 2, config.occupancy.pose_step_y)
+        gx, gy = np.meshgrid(self.xs, self.ys)
+        self.entries = self._chords(gx.ravel(), gy.ravel())
+        self.bands = {r: self._bands(self.entries, h) for r, h in self.heights.items()}
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        return (len(self.ys), len(self.xs))
+
+    def pose(self, index: int) -> tuple[float, float]:
+        """Floor position (x, y) of a flattened pose index."""
+        iy, ix = divmod(index, len(self.xs))
+        return (float(self.xs[ix]), float(self.ys[iy]))
+
+    # --- precomputation -------------------------------------------------------------------
+
+    def _chords(self, gx: np.ndarray, gy: np.ndarray) -> _Entries:
+        cam = self.camera
+        px, py, _ = cam.position
+        x0, x1 = gx - self.width / 2, gx + self.width / 2
+        y0, y1 = gy - self.depth / 2, gy + self.depth / 2
+        corners_u = [cam.cx - cam.fx * (cx - px) / (py - cy)
+                     for cx in (x0, x1) for cy in (y0, y1)]
+        u_lo = np.ceil(np.min(corners_u, axis=0) - 0.5).astype(int)
+        u_hi = np.floor(np.max(corners_u, axis=0) - 0.5).astype(int)
+        u_lo, u_hi = np.clip(u_lo, 0, cam.width - 1), np.clip(u_hi, 0, cam.width - 1)
+        span = int((u_hi - u_lo).max()) + 1
+        pose = np.repeat(np.arange(len(gx)), span)
+        col = (u_lo[:, None] + np.arange(span)[None, :]).ravel()
+        keep = col <= np.repeat(u_hi, span)
+        pose, col = pose[keep], col[keep]
+        slope = cam.column_slope(col)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (x0[pose] - px) / slope, (x1[pose] - px) / slope
+        d_in = np.maximum(np.minimum(ta, tb), py - y1[pose])
+        d_out = np.minimum(np.maximum(ta, tb), py - y0[pose])
+        keep = d_in < d_out
+        return _Entries(pose[keep], col[keep], d_in[keep], d_out[keep])
+
+    def _bands(self, e: _Entries, h: float) -> dict[str, np.ndarray]:
+        """Row indices per entry: the front band's first row, the top band, the silhouette."""
+        cam = self.camera
+        pz = cam.position[2]
+        rows = cam.height
+        base = cam.cy - 0.5
+        front_real = base + cam.fy * (pz - h) / e.d_in  # rows >= this meet z <= h by d_in
+        top_real = base + cam.fy * (pz - h) / e.d_out  # rows > this meet z = h before d_out
+        floor_real = base + cam.fy * pz / e.d_in  # rows <= this are above the floor at d_in
+        front = np.clip(np.ceil(front_real), 0, rows).astype(np.int32)
+        top0 = np.clip(np.floor(top_real) + 1, 0, rows).astype(np.int32)
+        top1 = np.clip(np.ceil(front_real) - 1, -1, rows - 1).astype(np.int32)
+        sil0 = top0
+        sil1 = np.clip(np.floor(floor_real), -1, rows - 1).astype(np.int32)
+        return {"front": front, "top0": top0, "top1": top1, "sil0": sil0, "sil1": sil1}
+
+    # --- per observation ------------------------------------------------------------------
+
+    def compute(self, depth: np.ndarray, obstacles: list[Prism],
+                target_mask: np.ndarray | None = None) -> dict[float, Occupancy]:
+        """Distributions for every configured aspect ratio.
+
+        ``depth`` is the observed depth (H, W) in metres; ``obstacles`` are prisms certainly
+        inside observed objects; ``target_mask`` marks visible target pixels, whose presence
+        collapses the distribution onto the poses that explain them.
+        """
+        depth = np.asarray(depth, dtype=np.float64)
+        collapse = target_mask is not None and bool(target_mask.any())
+        if collapse:
+            # The target hides nothing of itself; a grid pose a little off the true one may
+            # cover a couple of pixels beside the visible target, so those count as target too.
+            depth = np.where(_dilate(target_mask, _COLLAPSE_SLACK), 0.0, depth)
+        suffix_max = _suffix_max(depth)
+        z_obs = self.camera.position[2] + self.camera.row_slope(
+            np.arange(depth.shape[0]))[:, None] * depth
+        if collapse:
+            z_obs = np.where(_dilate(target_mask, _COLLAPSE_SLACK), np.inf, z_obs)
+        out = {}
+        for ratio, h in self.heights.items():
+            out[ratio] = self._one(ratio, h, suffix_max, z_obs, obstacles,
+                                   target_mask if collapse else None)
+        return out
+
+    def _one(self, ratio: float, h: float, suffix_max: np.ndarray, z_obs: np.ndarray,
+             obstacles: list[Prism], target_mask: np.ndarray | None) -> Occupancy:
+        e, b = self.entries, self.bands[ratio]
+        n_poses = len(self.xs) * len(self.ys)
+        gx, gy = np.meshgrid(self.xs, self.ys)
+        bad = _seen(e, b, suffix_max, z_obs, h, n_poses)
+        bad |= self._collides(gx.ravel(), gy.ravel(), h, obstacles)
+        if target_mask is not None:
+            bad |= ~self._explains(b, target_mask, n_poses)
+        possible = ~bad
+        p2d = self._splat(b, possible)
+        return Occupancy(ratio, p2d, p2d.sum(axis=0), possible.reshape(self.grid_shape),
+                         target_mask is not None)
+
+    def possible_at(self, xs: np.ndarray, ys: np.ndarray, ratio: float, depth: np.ndarray,
+                    obstacles: list[Prism]) -> np.ndarray:
+        """The same test at arbitrary floor poses (no visible target)."""
+        xs, ys = np.atleast_1d(np.asarray(xs, float)), np.atleast_1d(np.asarray(ys, float))
+        h = self.heights[ratio]
+        e = self._chords(xs, ys)
+        depth = np.asarray(depth, dtype=np.float64)
+        z_obs = self.camera.position[2] + self.camera.row_slope(
+            np.arange(depth.shape[0]))[:, None] * depth
+        seen = _seen(e, self._bands(e, h), _suffix_max(depth), z_obs, h, len(xs))
+        return ~(seen | self._collides(xs, ys, h, obstacles))
+
+    def _collides(self, gx: np.ndarray, gy: np.ndarray, h: float,
+                  obstacles: list[Prism]) -> np.ndarray:
+        """Poses whose target box would interpenetrate an observed object."""
+        hit = np.zeros(gx.shape, bool)
+        hw, hd, tol = self.width / 2, self.depth / 2, 1e-6
+        for p in obstacles:
+            if p.z0 >= h - tol or p.z1 <= tol:
+                continue
+            cx, cy = p.centre
+            ex = np.abs(gx - cx) - hw
+            ey = np.abs(gy - cy) - hd
+            if p.circle:
+                hit |= np.hypot(np.maximum(ex, 0), np.maximum(ey, 0)) < p.radius - tol
+            else:
+                hit |= (ex < (p.x1 - p.x0) / 2 - tol) & (ey < (p.y1 - p.y0) / 2 - tol)
+        return hit
+
+    def _explains(self, b: dict[str, np.ndarray], mask: np.ndarray, n_poses: int) -> np.ndarray:
+        """Poses whose silhouette covers (nearly) as many visible target pixels as the best."""
+        e = self.entries
+        cum = np.vstack([np.zeros((1, mask.shape[1])), np.cumsum(mask, axis=0)])
+        inside = cum[np.maximum(b["sil1"] + 1, b["sil0"]), e.col] - cum[b["sil0"], e.col]
+        covered = np.bincount(e.pose, weights=inside, minlength=n_poses)
+        return covered >= _COVERAGE * covered.max()
+
+    def _splat(self, b: dict[str, np.ndarray], possible: np.ndarray) -> np.ndarray:
+        """Sum of the possible poses' silhouettes over their count."""
+        h, w = self.camera.height, self.camera.width
+        e = self.entries
+        keep = possible[e.pose] & (b["sil0"] <= b["sil1"])
+        count = int(possible.sum())
+        if count == 0:
+            return np.zeros((h, w))
+        col = e.col[keep]
+        starts = b["sil0"][keep] * w + col
+        ends = (b["sil1"][keep] + 1) * w + col
+        diff = np.bincount(starts, minlength=(h + 1) * w) - np.bincount(
+            ends, minlength=(h + 1) * w)
+        return np.cumsum(diff.reshape(h + 1, w), axis=0)[:h] / count
+
+    def silhouette_pixels(self, ratio: float) -> np.ndarray:
+        """Pixel count of each pose's silhouette (flattened pose grid)."""
+        b, e = self.bands[ratio], self.entries
+        n = np.maximum(b["sil1"] - b["sil0"] + 1, 0)
+        return np.bincount(e.pose, weights=n, minlength=len(self.xs) * len(self.ys))
+
+
+def _seen(e: _Entries, b: dict[str, np.ndarray], suffix_max: np.ndarray, z_obs: np.ndarray,
+          h: float, n_poses: int) -> np.ndarray:
+    """Poses of which some column would show the target."""
+    seen = suffix_max[b["front"], e.col] > e.d_in + _EPS
+    below = _next_row_below(z_obs, h - _EPS)
+    seen |= (b["top0"] <= b["top1"]) & (below[b["top0"], e.col] <= b["top1"])
+    return np.bincount(e.pose, weights=seen, minlength=n_poses) > 0
+
+
+def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Binary dilation by a (2 radius + 1) square."""
+    out = mask.copy()
+    for _ in range(radius):
+        grown = out.copy()
+        grown[1:] |= out[:-1]
+        grown[:-1] |= out[1:]
+        grown[:, 1:] |= out[:, :-1]
+        grown[:, :-1] |= out[:, 1:]
+        out = grown
+    return out
+
+
+def _grid(lo: float, hi: float, step: float) -> np.ndarray:
+    n = int(np.floor((hi - lo) / step + 1e-9)) + 1
+    offset = (hi - lo - (n - 1) * step) / 2  # centre the grid in the interval
+    return lo + offset + step * np.arange(n)
+
+
+def _suffix_max(depth: np.ndarray) -> np.ndarray:
+    """``out[v, u]`` = max of depth[v:, u]; row H is -inf (no rows)."""
+    flipped = np.maximum.accumulate(depth[::-1], axis=0)[::-1]
+    return np.vstack([flipped, np.full((1, depth.shape[1]), -np.inf)])
+
+
+def _next_row_below(z_obs: np.ndarray, h: float) -> np.ndarray:
+    """``out[v, u]`` = the first row >= v whose observed point is lower than h (else H)."""
+    rows = z_obs.shape[0]
+    index = np.where(z_obs < h, np.arange(rows)[:, None], rows)
+    nxt = np.minimum.accumulate(index[::-1], axis=0)[::-1]
+    return np.vstack([nxt, np.full((1, z_obs.shape[1]), rows)])
+
+
+def history(previous: np.ndarray | None, current: np.ndarray) -> np.ndarray:
+    """Paper §4: P'_t = min(P_t, P'_{t-1}), with P'_0 = P_0."""
+    return current.copy() if previous is None else np.minimum(current, previous)
+
+
+@lru_cache(maxsize=4)
+def occupancy_model(config: Config, camera: Camera) -> OccupancyModel:
+    """The model for a config and camera, built once per process."""
+    return OccupancyModel(config, camera)

@@ -1,0 +1,85 @@
+"""Object estimates from one observation: exact where seen, sound bounds where not."""
+
+from __future__ import annotations
+
+import pytest
+
+from staxbt.config import DEFAULT
+from staxbt.perception.objects import estimate_objects
+from staxbt.world.objects import FLOOR
+
+from helpers import box, cyl, generated, make_state, observe, target_at
+
+PIXEL = 1.3 / 277  # metres per pixel at the back of the shelf
+
+
+def _estimate(state):
+    obs = observe(state)
+    return {o.id: o for o in estimate_objects(obs, DEFAULT)}, obs
+
+
+def test_a_lone_box_is_measured_exactly():
+    b = box("b", (0.12, 0.08, 0.15), (0.1, 0.0, 0.0))
+    est, _ = _estimate(make_state([b], target=target_at(-0.3, -0.2)))
+    e = est["b"]
+    assert e.shape == "cuboid"
+    assert e.front == pytest.approx(0.04, abs=1e-5)  # front face seen in full
+    assert e.top == pytest.approx(0.15, abs=1e-4)  # top face seen from above
+    assert e.inner.x0 >= 0.04 - 1e-6 and e.inner.x1 <= 0.16 + 1e-6
+    assert e.inner.x0 == pytest.approx(0.04, abs=PIXEL) and e.inner.x1 == pytest.approx(0.16,
+                                                                                         abs=PIXEL)
+    assert e.depth_known and e.outer.y0 <= -0.04 <= e.inner.y0
+    assert e.support == FLOOR and e.support_seen
+
+
+def test_a_cylinder_is_fitted_exactly():
+    c = cyl("c", 0.05, 0.12, (-0.1, 0.05, 0.0))
+    est, _ = _estimate(make_state([c], target=target_at(0.3, -0.2)))
+    e = est["c"]
+    assert e.shape == "cylinder"
+    assert e.inner.centre == pytest.approx((-0.1, 0.05), abs=1e-4)
+    assert e.inner.radius < 0.05 < e.outer.radius
+    assert e.outer.radius == pytest.approx(0.05, abs=2e-3)
+
+
+def test_a_stack_is_recognised_with_its_support():
+    base = box("base", (0.14, 0.12, 0.10), (0.0, 0.05, 0.0))
+    top = cyl("top", 0.04, 0.08, (0.0, 0.05, 0.10))
+    est, obs = _estimate(make_state([base, top], support={"top": "base"},
+                                    target=target_at(0.3, -0.2)))
+    labels = {v: k for k, v in obs.labels.items()}
+    assert est["top"].support == labels["base"] and est["top"].support_seen
+    assert est["top"].bottom == pytest.approx(0.10, abs=1e-4)
+    assert est["base"].support == FLOOR
+
+
+def test_an_object_behind_another_is_bounded_not_guessed():
+    front = box("front", (0.2, 0.05, 0.2), (0.0, 0.15, 0.0))
+    back = box("back", (0.1, 0.08, 0.26), (0.05, -0.1, 0.0))  # taller: its top shows
+    est, _ = _estimate(make_state([front, back], target=target_at(-0.3, -0.2)))
+    e = est["back"]
+    assert not e.support_seen  # its bottom is hidden behind the front box
+    p = back.prism
+    assert e.outer.y0 <= p.y0 and e.outer.y1 >= p.y1 and e.outer.z0 <= p.z0 + 1e-9
+    assert e.inner.y1 <= p.y1 + 1e-6 and e.inner.z0 >= p.z0
+
+
+@pytest.mark.parametrize("n", [6, 10, 14, 20])
+def test_inner_inside_truth_inside_outer_on_generated_scenes(n):
+    """The property action generation relies on, over many generated shelves."""
+    tol = 1e-6
+    for scene in generated(n, 15, 31):
+        state = scene.state
+        est, obs = _estimate(state)
+        for oid, e in est.items():
+            p = state.get(oid).prism
+            i, o = e.inner, e.outer
+            assert i.x0 >= p.x0 - tol and i.x1 <= p.x1 + tol and i.y0 >= p.y0 - tol
+            assert i.y1 <= p.y1 + tol and i.z1 <= p.z1 + tol and i.z0 >= p.z0 - tol
+            assert o.x0 <= p.x0 + tol and o.x1 >= p.x1 - tol and o.y0 <= p.y0 + tol
+            assert o.y1 >= p.y1 - tol and o.z1 >= p.z1 - tol and o.z0 <= p.z0 + tol
+            assert e.shape in ("unknown", state.get(oid).shape)
+            if e.support_seen:
+                truth = state.support[oid]
+                guess = e.support if not isinstance(e.support, int) else obs.labels[e.support]
+                assert guess == truth
