@@ -77,8 +77,7 @@ def _belief(args: argparse.Namespace, config: Config) -> int:
     from staxbt.actions.overlay import belief_overlay_for_scene
 
     scene = load_scene(args.file, args.index, config.shelf)
-    picture = belief_overlay_for_scene(scene, config)
-    save_png(picture, args.out, scale=args.scale)
+    save_png(belief_overlay_for_scene(scene, config, scale=args.scale), args.out)
     print(_describe(args.index, scene, config))
     print(f"wrote the belief overlay to {args.out}")
     return 0

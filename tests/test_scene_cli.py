@@ -34,3 +34,16 @@ def test_bad_input_is_one_line_and_exit_status_2(tmp_path, capsys):
     config.write_text("[shelf]\nwidth = -1.0\n")
     assert main(["--config", str(config), "check", str(bad)]) == 2
     assert "[shelf] width" in capsys.readouterr().err
+
+
+def test_belief_overlay_shows_pink_occupancy(tmp_path):
+    out = tmp_path / "s.jsonl"
+    assert main(["generate", "--objects", "8", "--seed", "1", "--out", str(out)]) == 0
+    png = tmp_path / "b.png"
+    assert main(["belief", str(out), "--out", str(png), "--scale", "1"]) == 0
+    image = np.asarray(Image.open(png)).astype(int)
+    assert image.shape == (240 + 48, 2 * 320 + 6, 3)
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    pink = (r > 180) & (g < 120) & (b > 120)
+    assert pink[:240].sum() > 50  # the 2-D distribution tints the image
+    assert pink[240:].sum() > 20  # and the 1-D bars are drawn below it

@@ -1,0 +1,114 @@
+"""Perception and action generation: speed at 320x240 with 16 objects, estimation error.
+
+    python benchmarks/bench_perception.py
+
+Goals (one core): occupancy for all three aspect ratios <= 20 ms, action generation <= 20 ms.
+The error of the object estimates is measured against the true scenes.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import one_core
+
+one_core()
+
+import numpy as np  # noqa: E402
+
+from staxbt.actions.generate import generate_actions  # noqa: E402
+from staxbt.actions.planning import scene_from_belief  # noqa: E402
+from staxbt.config import DEFAULT  # noqa: E402
+from staxbt.perception.belief import perceive  # noqa: E402
+from staxbt.perception.objects import estimate_objects  # noqa: E402
+from staxbt.perception.occupancy import occupancy_model  # noqa: E402
+from staxbt.render.camera import Camera  # noqa: E402
+from staxbt.render.observation import observe_state  # noqa: E402
+from staxbt.render.renderer import target_visibility  # noqa: E402
+from staxbt.world.generate import generate_scenes  # noqa: E402
+
+CAMERA = Camera.from_config(DEFAULT.camera)
+
+
+def _median_ms(fn, repeat: int = 5) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1000 * statistics.median(times)
+
+
+def speed(n: int = 16, count: int = 30) -> None:
+    scenes = generate_scenes(n, count, 100, DEFAULT, lambda s: target_visibility(s, CAMERA))
+    model = occupancy_model(DEFAULT, CAMERA)
+    occ, est, gen, per, n_actions = [], [], [], [], []
+    for scene in scenes:
+        obs = observe_state(scene.state, CAMERA)
+        objects = estimate_objects(obs, DEFAULT)
+        inner = [o.inner for o in objects]
+        est.append(_median_ms(lambda obs=obs: estimate_objects(obs, DEFAULT)))
+        occ.append(_median_ms(lambda obs=obs, inner=inner: model.compute(obs.depth, inner)))
+        belief = perceive(obs, DEFAULT)
+        planning = scene_from_belief(belief)
+        gen.append(_median_ms(lambda p=planning: generate_actions(p, DEFAULT, CAMERA)))
+        per.append(_median_ms(lambda obs=obs: perceive(obs, DEFAULT)))
+        n_actions.append(len(generate_actions(planning, DEFAULT, CAMERA)))
+    print(f"320x240, {n} objects, {count} scenes, one core (median per scene, then mean):")
+    print(f"  occupancy, 3 aspect ratios : {np.mean(occ):6.2f} ms  ({1000 / np.mean(occ):5.0f}/s)")
+    print(f"  action generation          : {np.mean(gen):6.2f} ms  ({1000 / np.mean(gen):5.0f}/s)"
+          f"  ({np.mean(n_actions):.0f} actions)")
+    print(f"  object estimation          : {np.mean(est):6.2f} ms")
+    print(f"  whole belief update        : {np.mean(per):6.2f} ms")
+
+
+def errors(count: int = 40) -> None:
+    rows = []
+    for n in (6, 10, 16):
+        scenes = generate_scenes(n, count, 200, DEFAULT, lambda s: target_visibility(s, CAMERA))
+        for scene in scenes:
+            state = scene.state
+            obs = observe_state(state, CAMERA)
+            for e in estimate_objects(obs, DEFAULT):
+                truth = state.get(e.id)
+                p = truth.prism
+                support = e.support if not isinstance(e.support, int) else obs.labels[e.support]
+                rows.append({
+                    "shape_ok": e.shape == truth.shape, "unknown": e.shape == "unknown",
+                    "x_err": abs(e.inner.x0 - p.x0) + abs(e.inner.x1 - p.x1)
+                    if all(e.x_known) and e.shape != "unknown" else None,
+                    "front_err": abs(e.front - p.y1) if e.shape != "unknown" else None,
+                    "top_err": abs(e.top - p.z1) if e.top_known else None,
+                    "depth_err": abs((e.inner.y1 - e.inner.y0) - (p.y1 - p.y0))
+                    if e.depth_known and e.shape == "cuboid" else None,
+                    "support_ok": support == state.support[e.id], "seen": e.support_seen,
+                    "sound": all((e.outer.x0 <= p.x0 + 1e-6, e.outer.x1 >= p.x1 - 1e-6,
+                                  e.outer.y0 <= p.y0 + 1e-6, e.outer.y1 >= p.y1 - 1e-6,
+                                  e.outer.z1 >= p.z1 - 1e-6)),
+                })
+    print(f"object estimates vs truth ({len(rows)} visible objects, N = 6/10/16):")
+
+    def stat(key: str, label: str) -> None:
+        v = np.array([r[key] for r in rows if r[key] is not None]) * 1000
+        print(f"  {label:32s} mean {v.mean():5.2f} mm, 95th pct {np.percentile(v, 95):5.2f} mm,"
+              f" max {v.max():5.2f} mm  (n={len(v)})")
+
+    print(f"  shape right / unknown          : {np.mean([r['shape_ok'] for r in rows]):.3f} / "
+          f"{np.mean([r['unknown'] for r in rows]):.3f}")
+    stat("x_err", "x-extent (both edges seen)")
+    stat("front_err", "front depth")
+    stat("top_err", "top height (top seen)")
+    stat("depth_err", "depth extent (back seen)")
+    seen = [r for r in rows if r["seen"]]
+    print(f"  support right (contact seen)   : {np.mean([r['support_ok'] for r in seen]):.3f}"
+          f" of {len(seen)};  all: {np.mean([r['support_ok'] for r in rows]):.3f}")
+    print(f"  outer bound holds the object   : {np.mean([r['sound'] for r in rows]):.4f}")
+
+
+if __name__ == "__main__":
+    speed()
+    errors()

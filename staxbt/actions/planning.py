@@ -1,0 +1,92 @@
+"""The planning scene: what action generation knows about the shelf.
+
+The same generator serves every policy and the oracle, so it reads one neutral description:
+each object's collision prism (``outer``: certainly contains the object), the prism it offers
+for stacking (``inner``: certainly inside it), where it rests and what rests on it. A belief
+gives estimates (outer and inner differ); the true state gives exact prisms (they coincide).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from staxbt.perception.belief import Belief
+from staxbt.world.geometry import Prism
+from staxbt.world.objects import FLOOR
+from staxbt.world.state import ShelfState
+
+
+@dataclass(frozen=True)
+class PlanningObject:
+    """One object as the action generator sees it (shelf frame, metres)."""
+
+    id: str
+    outer: Prism  # collision geometry, bottom at the object's bottom
+    inner: Prism  # a footprint certainly inside the object, for stacking onto it
+    support: str | None  # "floor", an object id, or None (rests on something unseen)
+    is_top: bool  # nothing is known to rest on it
+    top_known: bool  # its top height is known, so things can be placed on it
+    below_areas: tuple[float, ...]  # cross-section areas of the objects beneath it
+    columns: tuple[int, int] | None  # its image columns now (DARSS's sigma_t)
+
+    @property
+    def height(self) -> float:
+        return self.outer.z1 - self.outer.z0
+
+    @property
+    def bottom(self) -> float:
+        return self.outer.z0
+
+    @property
+    def top(self) -> float:
+        """The height to place things at: the top of what was certainly seen."""
+        return self.inner.z1
+
+
+@dataclass(frozen=True)
+class PlanningScene:
+    """Objects that may be moved or stacked onto, plus obstacles that are neither."""
+
+    objects: tuple[PlanningObject, ...]
+    obstacles: tuple[Prism, ...] = ()
+    obstacle_ids: tuple[str, ...] = ()
+
+    def get(self, object_id: str) -> PlanningObject:
+        for o in self.objects:
+            if o.id == object_id:
+                return o
+        raise KeyError(object_id)
+
+
+def scene_from_belief(belief: Belief) -> PlanningScene:
+    """Estimates of the visible objects; hidden objects are unknown to it."""
+    by_label = {o.label: o for o in belief.objects}
+    ids = {o.label: o.id for o in belief.objects}
+    # An object is a stack top only if nothing seen rests, or may rest, on it.
+    resting = {o.support for o in belief.objects if isinstance(o.support, int)}
+    resting |= {m for o in belief.objects for m in o.might_rest_on}
+    out = []
+    for o in belief.objects:
+        support = ids.get(o.support) if isinstance(o.support, int) else o.support
+        if support == FLOOR and o.might_rest_on:
+            support = None  # maybe on the floor, maybe on one of those: do not push it
+        below, current = [], o.support
+        while isinstance(current, int) and current in by_label and len(below) < len(by_label):
+            below.append(by_label[current].inner.area)
+            current = by_label[current].support
+        out.append(PlanningObject(o.id, o.outer, o.inner, support, o.label not in resting,
+                                  o.top_known and o.shape != "unknown", tuple(below),
+                                  o.columns))
+    return PlanningScene(tuple(out))
+
+
+def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,
+                     ) -> PlanningScene:
+    """The exact scene (for the oracle); the target is an obstacle, never moved or used."""
+    out = []
+    for o in state.objects:
+        below = tuple(state.get(b).area for b in state.below(o.id))
+        out.append(PlanningObject(o.id, o.prism, o.prism, state.support[o.id], state.is_top(o.id),
+                                  True, below, (columns or {}).get(o.id)))
+    return PlanningScene(tuple(out), (state.target.prism,), (state.target.id,))
+
