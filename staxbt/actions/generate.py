@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from staxbt.actions.planning import PlanningObject, PlanningScene
+from staxbt.actions.prediction import predicted_columns
 from staxbt.config import Config
 from staxbt.render.camera import Camera
-from staxbt.render.projection import column_span
 from staxbt.world.action import Action
 from staxbt.world.first_order import push_free_distance
 from staxbt.world.geometry import Prism, box, footprint_contains
@@ -131,7 +131,16 @@ class _Generator:
         self.ids = [o.id for o in scene.objects] + list(scene.obstacle_ids)
         self.index = {oid: i for i, oid in enumerate(self.ids)}
         self.all = _Obstacles(self.prisms, self.p.contact_tolerance)
+        # What each obstacle certainly occupies: its front edge bounds where it can be.
+        self.inner_front = np.array([o.inner.y1 for o in scene.objects]
+                                    + [p.y1 for p in scene.obstacles])
         self.out_y = self.shelf.depth / 2 + self.p.pull_out_margin
+
+    def _columns(self, o: PlanningObject, dx: float, dy: float,
+                 dz: float) -> tuple[int, int] | None:
+        """Columns of the object's predicted visible mask after moving it by (dx, dy, dz)."""
+        return predicted_columns(self.scene.view, o.label, o.inner.shifted(dx, dy, dz),
+                                 self.camera)
 
     def others(self, oid: str) -> np.ndarray:
         keep = np.ones(len(self.ids), bool)
@@ -152,8 +161,7 @@ class _Generator:
             p = o.outer
             side = p.x0 if direction > 0 else p.x1
             q = (side, p.centre[1], p.z0 + min(o.height / 2, 0.04))
-            out.append(Action("push", o.id, dx=dx, q=q,
-                              columns=column_span(p.shifted(dx=dx), self.camera)))
+            out.append(Action("push", o.id, dx=dx, q=q, columns=self._columns(o, dx, 0.0, 0.0)))
         return out
 
     # --- suction --------------------------------------------------------------------------
@@ -203,7 +211,10 @@ class _Generator:
 
     def suction(self, o: PlanningObject, kinds: ActionSet) -> list[Action]:
         others = self.others(o.id)
-        lift = self._cup_height(o, o.outer, self._cup(o), others, o.outer.z1, o.inner.z1)
+        # An obstacle whose certain part ends behind this object's certain part stands wholly
+        # behind it (objects never interpenetrate), so it is not in the way out.
+        ahead = others & (self.inner_front > o.inner.y0 + self.p.contact_tolerance)
+        lift = self._cup_height(o, o.outer, self._cup(o), ahead, o.outer.z1, o.inner.z1)
         if lift is None:
             return []
         out: list[Action] = []
@@ -219,9 +230,10 @@ class _Generator:
         cx, cy = o.outer.centre
         mx, my = moved.centre
         cup = self._cup(o)
-        return Action(kind, o.id, dx=mx - cx, dy=my - cy, dz=dz, support=support, lift_z=lift,
+        dx, dy = mx - cx, my - cy
+        return Action(kind, o.id, dx=dx, dy=dy, dz=dz, support=support, lift_z=lift,
                       place_z=place, q=(cup[0], cup[1], o.top),
-                      columns=column_span(moved, self.camera))
+                      columns=self._columns(o, dx, dy, dz))
 
     def to_floor(self, o: PlanningObject, lift: float, others: np.ndarray) -> list[Action]:
         p = o.outer
@@ -307,12 +319,13 @@ class _Generator:
 
 
 def generate_actions(scene: PlanningScene, config: Config, camera: Camera,
-                     kinds: ActionSet = FULL) -> list[Action]:
-    """Every action of the enabled kinds: pushes, then suction moves, object by object."""
+                     kinds: ActionSet = FULL, only: set[str] | None = None) -> list[Action]:
+    """Every action of the enabled kinds: pushes, then suction moves, object by object
+    (of the objects in ``only``, when given; the others are still obstacles)."""
     gen = _Generator(scene, config, camera)
     actions: list[Action] = []
     for o in scene.objects:
-        if not o.is_top:
+        if not o.is_top or (only is not None and o.id not in only):
             continue
         if kinds.push and o.support == FLOOR:
             actions += gen.pushes(o)

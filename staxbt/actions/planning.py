@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from staxbt.actions.prediction import View
 from staxbt.perception.belief import Belief
 from staxbt.world.geometry import Prism
 from staxbt.world.objects import FLOOR
@@ -27,7 +28,8 @@ class PlanningObject:
     is_top: bool  # nothing is known to rest on it
     top_known: bool  # its top height is known, so things can be placed on it
     below_areas: tuple[float, ...]  # cross-section areas of the objects beneath it
-    columns: tuple[int, int] | None  # its image columns now (DARSS's sigma_t)
+    columns: tuple[int, int] | None  # its visible image columns now (DARSS's sigma_t)
+    label: int | None = None  # its segmentation label, when it comes from an observation
 
     @property
     def height(self) -> float:
@@ -50,6 +52,7 @@ class PlanningScene:
     objects: tuple[PlanningObject, ...]
     obstacles: tuple[Prism, ...] = ()
     obstacle_ids: tuple[str, ...] = ()
+    view: View | None = None  # the observation masks are predicted against
 
     def get(self, object_id: str) -> PlanningObject:
         for o in self.objects:
@@ -76,8 +79,9 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
             current = by_label[current].support
         out.append(PlanningObject(o.id, o.outer, o.inner, support, o.label not in resting,
                                   o.top_known and o.shape != "unknown", tuple(below),
-                                  o.columns))
-    return PlanningScene(tuple(out))
+                                  o.columns, o.label))
+    obs = belief.observation
+    return PlanningScene(tuple(out), view=View(obs.depth, obs.segmentation))
 
 
 def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,

@@ -14,7 +14,7 @@ object consistent with the observation. This is what policies may know: never th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -348,7 +348,55 @@ def _with_supports(fits: dict[int, _Fit], raw: dict[int, _Segment], obs: Observa
             support_seen=sup.seen, might_rest_on=sup.maybe,
             columns=(int(s.cols.min()), int(s.cols.max())), pixels=len(s.rows),
             color=tuple(int(c) for c in colour)))
+    tol = config.perception.plane_tolerance
+    out = [replace(o, outer=_clipped(o, out, tol)) for o in out]
     return sorted(out, key=lambda o: o.label)
+
+
+def _clipped(o: ObservedObject, others: list[ObservedObject], tol: float) -> Prism:
+    """The outer box, pulled back from what other objects certainly occupy.
+
+    Two objects never interpenetrate, so an unseen extent of ``o`` stops where another
+    object's inner prism begins, along any axis where their certain parts line up.
+    """
+    p, a = o.outer, o.inner
+    x0, x1, y0, y1, z0 = p.x0, p.x1, p.y0, p.y1, p.z0
+    for b in (other.inner for other in others if other.label != o.label):
+        z = min(a.z1, b.z1) - max(a.z0, b.z0) > tol
+        ys = _span(b, 1, a.x0, a.x1, tol)  # b's y-extent over a's x-range
+        xs = _span(b, 0, a.y0, a.y1, tol)
+        if ys is not None and xs is not None and b.z1 <= a.z0 + tol:
+            z0 = max(z0, b.z1)  # b lies under it: it cannot reach lower than b's top
+        if not z or p.circle:  # a fitted circle is already tight in x and y
+            continue
+        if ys is not None and ys[1] <= a.y0 + tol:
+            y0 = max(y0, ys[1])  # b stands behind it
+        if ys is not None and ys[0] >= a.y1 - tol:
+            y1 = min(y1, ys[0])  # b stands in front
+        if xs is not None and xs[1] <= a.x0 + tol:
+            x0 = max(x0, xs[1])
+        if xs is not None and xs[0] >= a.x1 - tol:
+            x1 = min(x1, xs[0])
+    if p.circle:
+        return p.with_z(min(z0, a.z0), p.z1)
+    return box(min(x0, a.x0), max(x1, a.x1), min(y0, a.y0), max(y1, a.y1), min(z0, a.z0), p.z1)
+
+
+def _span(b: Prism, axis: int, lo: float, hi: float, tol: float) -> tuple[float, float] | None:
+    """b's extent along ``axis`` (0 = x, 1 = y) over the other axis's interval [lo, hi]."""
+    if axis == 1:
+        other_lo, other_hi, own_lo, own_hi = b.x0, b.x1, b.y0, b.y1
+    else:
+        other_lo, other_hi, own_lo, own_hi = b.y0, b.y1, b.x0, b.x1
+    if min(hi, other_hi) - max(lo, other_lo) <= tol:
+        return None
+    if not b.circle:
+        return (own_lo, own_hi)
+    centre, r = (other_lo + other_hi) / 2, b.radius
+    nearest = min(max(centre, lo), hi)
+    half = float(np.sqrt(max(r * r - (nearest - centre) ** 2, 0.0)))
+    mid = (own_lo + own_hi) / 2
+    return (mid - half, mid + half)
 
 
 def _inside(p: Prism, xy: np.ndarray, tol: float) -> bool:
