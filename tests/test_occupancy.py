@@ -101,4 +101,5 @@ def test_distribution_shapes_and_normalisation():
         assert occ.possible.shape == MODEL.grid_shape
         assert np.allclose(occ.p2d.sum(axis=0), occ.p1d)
         sizes = MODEL.silhouette_pixels(ratio)[occ.possible.ravel()]
-        assert occ.p2d.sum() == pytest.approx(sizes.mean())  # expected target pixels
+        expected = sizes.mean() if len(sizes) else 0.0  # the expected target pixel count
+        assert occ.p2d.sum() == pytest.approx(expected)

@@ -20,6 +20,7 @@ from staxbt.world.objects import FLOOR, ShelfObject
 from staxbt.world.state import ShelfState, StackRuleError
 
 MoveStatus = Literal["done", "stopped", "refused"]
+_NO_MOTION = 1e-3  # m: a push blocked within this is refused (nothing moved)
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,9 @@ def _push(state: ShelfState, obj: ShelfObject, action: Action,
     others = [(o.id, o.prism) for o in state.all_objects() if o.id != obj.id]
     free, by = push_free_distance(obj.prism, others, state.shelf, direction,
                                   params.contact_tolerance)
+    if free < _NO_MOTION:
+        return MoveResult(state, "refused", f"{obj.id} is already against {by}: it cannot be "
+                          f"pushed {'+x' if direction > 0 else '-x'}", blocked_by=by)
     distance = min(abs(action.dx), free)
     x, y, z = obj.position
     try:

@@ -1,12 +1,12 @@
 """Random valid shelves with stacks and a fully hidden target.
 
-A scene is built in two phases. *Cover*: objects are placed in front of the target (on the
-floor, or stacked on the cover objects already there) until the target is fully occluded.
-*Fill*: the remaining objects go anywhere on the floor or onto stacks. About
-``stacked_share`` of all objects are stacked, up to ``max_stack_levels`` high, so targets often
-hide behind stacks. An attempt that cannot place every object or hide the target is retried
-with the next random numbers; after ``max_attempts`` the generator raises
-:class:`GenerationError` instead of giving up silently.
+The N objects are placed one by one, each on a random free spot of the floor or, with
+probability ``stacked_share``, on top of a random stack top whose footprint holds it (up to
+``max_stack_levels`` high). The target then goes to a random free floor spot among those the
+objects hide completely; tall stacks cast the largest shadows, so targets often hide behind
+stacks. An attempt that cannot place every object, or finds no hidden spot, is retried with the
+next random numbers; after ``max_attempts`` the generator raises :class:`GenerationError`
+instead of giving up silently.
 
 Determinism: all randomness comes from :class:`random.Random` seeded per scene and only its
 ``random()`` method is used (Python guarantees that sequence across versions and machines);
@@ -31,6 +31,7 @@ from staxbt.world.state import ShelfState
 VisibilityFn = Callable[[ShelfState], float]
 _MASK64 = (1 << 64) - 1
 _PLACEMENT_TRIES = 60
+_TARGET_TRIES = 200
 TARGET_ID = "target"
 
 
@@ -97,7 +98,7 @@ def generate_scenes(n_objects: int, count: int, seed: int, config: Config,
 
 
 class _SceneBuilder:
-    """One attempt at a scene: target, then cover objects, then the rest."""
+    """One attempt at a scene: the objects, then a hidden spot for the target."""
 
     def __init__(self, config: Config, draw: _Draw, visibility: VisibilityFn) -> None:
         self.config = config
@@ -106,20 +107,22 @@ class _SceneBuilder:
         self.shelf = config.shelf
         self.objects: list[ShelfObject] = []
         self.support: dict[str, str] = {}
-        self.target = self._target()
-        self.cover: set[str] = set()
+        # Until its spot is chosen the target is a point that touches nothing.
+        self.target = ShelfObject.cuboid(TARGET_ID, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
     def build(self, n: int) -> ShelfState | None:
-        while len(self.objects) < n and self.visibility(self.state()) > 0.0:
-            if not self._place(stack_onto=self.cover, near_target=True):
-                return None
-        if self.visibility(self.state()) > 0.0:
-            return None
         while len(self.objects) < n:
-            if not self._place(stack_onto=None, near_target=False):
+            if not self._place():
                 return None
-        state = self.state()
-        return state if not state.violations() else None
+        for _ in range(_TARGET_TRIES):
+            target = self._target()
+            if not self._floor_free(target.prism):
+                continue
+            self.target = target
+            if self.visibility(self.state()) == 0.0:
+                state = self.state()
+                return state if not state.violations() else None
+        return None
 
     def state(self) -> ShelfState:
         support = dict(self.support)
@@ -130,9 +133,9 @@ class _SceneBuilder:
 
     def _target(self) -> ShelfObject:
         t, gap = self.config.target, self.config.objects.min_gap
-        (xmin, xmax), (ymin, _) = self.shelf.x_range, self.shelf.y_range
+        (xmin, xmax), (ymin, ymax) = self.shelf.x_range, self.shelf.y_range
         x = self.draw.uniform(xmin + t.width / 2 + gap, xmax - t.width / 2 - gap)
-        y = self.draw.uniform(ymin + t.depth / 2 + gap, 0.05)
+        y = self.draw.uniform(ymin + t.depth / 2 + gap, ymax - t.depth / 2 - gap)
         return ShelfObject.cuboid(TARGET_ID, (t.width, t.depth, _mm(t.height)),
                                   (_mm(x), _mm(y), 0.0), t.color)
 
@@ -146,7 +149,7 @@ class _SceneBuilder:
     def _new_id(self, shape: str) -> str:
         return f"{'cyl' if shape == 'cylinder' else 'box'}{len(self.objects)}"
 
-    def _floor_object(self, near_target: bool) -> ShelfObject:
+    def _floor_object(self) -> ShelfObject:
         oc = self.config.objects
         cylinder = self.draw.chance(oc.cylinder_share)
         h = _mm(self.draw.uniform(*(oc.cylinder_height if cylinder else oc.cuboid_height)))
@@ -157,15 +160,8 @@ class _SceneBuilder:
             w = _mm(self.draw.uniform(*oc.cuboid_width))
             d = _mm(self.draw.uniform(*oc.cuboid_depth))
         (xmin, xmax), (ymin, ymax) = self.shelf.x_range, self.shelf.y_range
-        if near_target:
-            tx, ty, _ = self.target.position
-            x = tx + self.draw.uniform(-0.05, 0.05)
-            y_lo = ty + self.target.size[1] / 2 + oc.min_gap + d / 2
-            y = self.draw.uniform(min(y_lo, ymax - d / 2), ymax - d / 2)
-        else:
-            x = self.draw.uniform(xmin + w / 2, xmax - w / 2)
-            y = self.draw.uniform(ymin + d / 2, ymax - d / 2)
-        x = min(max(x, xmin + w / 2), xmax - w / 2)
+        x = self.draw.uniform(xmin + w / 2, xmax - w / 2)
+        y = self.draw.uniform(ymin + d / 2, ymax - d / 2)
         shape = "cylinder" if cylinder else "cuboid"
         size = (w, d, h)
         return ShelfObject(self._new_id(shape), shape, size, (_mm(x), _mm(y), 0.0), self._color())
@@ -230,24 +226,22 @@ class _SceneBuilder:
 
     # --- placing ------------------------------------------------------------------------
 
-    def _place(self, stack_onto: set[str] | None, near_target: bool) -> bool:
+    def _place(self) -> bool:
         """Place one more object; False when no valid place was found."""
-        oc = self.config.objects
-        if self.draw.chance(oc.stacked_share) and self._try_stack(stack_onto):
+        if self.draw.chance(self.config.objects.stacked_share) and self._try_stack():
             return True
         for _ in range(_PLACEMENT_TRIES):
-            obj = self._floor_object(near_target)
+            obj = self._floor_object()
             if self._floor_free(obj.prism):
-                self._add(obj, FLOOR, cover=near_target)
+                self._add(obj, FLOOR)
                 return True
-        return self._try_stack(stack_onto)
+        return self._try_stack()
 
-    def _try_stack(self, only: set[str] | None) -> bool:
+    def _try_stack(self) -> bool:
         state = self.state()
         max_levels = self.config.objects.max_stack_levels
         bases = [o for o in self.objects
-                 if state.is_top(o.id) and state.level(o.id) < max_levels
-                 and (only is None or o.id in only)]
+                 if state.is_top(o.id) and state.level(o.id) < max_levels]
         for _ in range(min(len(bases), 6)):
             base = bases[self.draw.index(len(bases))]
             obj = self._stacked_object(base)
@@ -255,7 +249,7 @@ class _SceneBuilder:
                 continue
             candidate = self._with(obj, base.id)
             if not candidate.violations(only=obj.id):
-                self._add(obj, base.id, cover=base.id in self.cover)
+                self._add(obj, base.id)
                 return True
         return False
 
@@ -275,8 +269,6 @@ class _SceneBuilder:
         new_support[obj.id] = support
         return replace(state, objects=(*state.objects, obj), support=new_support)
 
-    def _add(self, obj: ShelfObject, support: str, cover: bool) -> None:
+    def _add(self, obj: ShelfObject, support: str) -> None:
         self.objects.append(obj)
         self.support[obj.id] = support
-        if cover:
-            self.cover.add(obj.id)
