@@ -167,7 +167,8 @@ class PolicyConfig:
     mcts_gamma: float = 0.9
     mcts_root_sampling: str = "stratified"  # "stratified" or "uniform"
     mcts_child_sampling: str = "uniform"  # "uniform" or "support"
-    oracle_max_depth: int = 6
+    oracle_max_depth: int = 12  # longest plan the oracle looks for
+    oracle_max_expansions: int = 400  # states expanded before the oracle gives up
 
 
 @dataclass(frozen=True)

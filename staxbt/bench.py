@@ -1,0 +1,335 @@
+"""``python -m staxbt.bench``: reproduce the paper's tables on the first-order simulator.
+
+    python -m staxbt.bench --preset table1 --workers 2 --out runs/table1
+    python -m staxbt.bench --policies darss,baseline --objects 6,10 --trials 20 --out runs/x
+    python -m staxbt.bench --policies darss --scenes scenes.jsonl --out runs/y
+
+Every (policy, object count, scene index) episode is one row of ``DIR/trials.csv``, appended
+as soon as it finishes; restarted with the same arguments the benchmark skips the rows already
+there, so an interrupted run resumes without recomputing anything. When all episodes are done
+it writes ``DIR/table.md`` (the paper's Table 1 form: success rate and median steps with the
+first and third quartiles, over the successful episodes) and ``DIR/results.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from staxbt.cli import CliError, add_config_argument, load_config, register_bad_input, run_cli
+from staxbt.config import Config
+from staxbt.episode import run_trial
+from staxbt.policies.base import PolicyError, parse_spec
+from staxbt.render.camera import Camera
+from staxbt.render.renderer import target_visibility
+from staxbt.world.generate import generate_scene, scene_seed
+from staxbt.world.scene import Scene, load_scenes
+
+register_bad_input(PolicyError)
+
+COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps",
+           "mean_decision_s", "failure_reason", "final_visibility", "refused_attempts",
+           "max_decision_s", "wall_s"]
+
+PRESETS = {
+    "table1": {"policies": "darss,baseline,oracle", "objects": "6,8,10,12,14,16",
+               "trials": 100},
+    "table2": {"policies": "dar,dar-destacked,darss-no-destack,darss-no-stack,darss",
+               "objects": "6,8,10,12,14,16,20", "trials": 100},
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    policy: str
+    n_objects: int
+    index: int
+
+    @property
+    def key(self) -> tuple[str, int, int]:
+        return (self.policy, self.n_objects, self.index)
+
+
+# --- the work each process does -------------------------------------------------------------
+
+_WORKER: dict = {}
+
+
+def _init_worker(config: Config, seed: int, scenes: dict[int, list[Scene]] | None) -> None:
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    camera = Camera.from_config(config.camera)
+    _WORKER.update(config=config, seed=seed, scenes=scenes,
+                   visibility=lambda state: target_visibility(state, camera))
+
+
+def _scene(n: int, index: int) -> Scene:
+    scenes = _WORKER["scenes"]
+    if scenes is not None:
+        return scenes[n][index]
+    seed = scene_seed(n, _WORKER["seed"], index)
+    return generate_scene(n, seed, _WORKER["config"], _WORKER["visibility"])
+
+
+def _run(job: Job) -> dict:
+    start = time.perf_counter()
+    scene = _scene(job.n_objects, job.index)
+    result = run_trial(scene, job.policy, _WORKER["config"])
+    times = result.decision_times
+    return {"policy": job.policy, "n_objects": job.n_objects, "scene_index": job.index,
+            "scene_seed": "" if scene.seed is None else scene.seed,
+            "success": int(result.success), "steps": result.steps,
+            "mean_decision_s": f"{result.mean_decision_s:.5f}",
+            "failure_reason": result.failure_reason,
+            "final_visibility": f"{result.final_visibility:.4f}",
+            "refused_attempts": sum(r.infeasible for r in result.records),
+            "max_decision_s": f"{max(times, default=0.0):.5f}",
+            "wall_s": f"{time.perf_counter() - start:.3f}"}
+
+
+# --- bookkeeping ------------------------------------------------------------------------------
+
+
+def read_rows(path: Path) -> list[dict]:
+    """Rows of a trials.csv; a torn last line (an interrupted write) is dropped."""
+    if not path.exists():
+        return []
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return [r for r in rows if r.get("wall_s") not in (None, "") and None not in r]
+
+
+def _drop_torn_line(path: Path) -> None:
+    """Cut a last line that an interruption left without its end, so appends stay rows."""
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        path.write_bytes(data[: data.rfind(b"\n") + 1])
+
+
+def _manifest(args: argparse.Namespace, config: Config) -> dict:
+    digest = hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()
+    return {"seed": args.seed, "scenes": str(args.scenes) if args.scenes else None,
+            "config_sha256": digest[:16]}
+
+
+def _check_manifest(out: Path, manifest: dict) -> None:
+    path = out / "run.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        diff = [k for k in manifest if old.get(k) != manifest[k]]
+        if diff:
+            raise CliError(f"{out} holds a run with other {', '.join(diff)} "
+                           f"({', '.join(f'{k}={old.get(k)}' for k in diff)}); resume it with "
+                           "the same arguments or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(manifest, indent=1) + "\n")
+
+
+def _jobs(policies: list[str], objects: list[int], trials: int,
+          scenes: dict[int, list[Scene]] | None) -> list[Job]:
+    jobs = []
+    for n in objects:
+        count = trials if scenes is None else min(trials, len(scenes.get(n, [])))
+        for index in range(count):
+            jobs.extend(Job(p, n, index) for p in policies)
+    return jobs
+
+
+def _progress(total: int, done: int):
+    try:
+        from tqdm import tqdm
+    except ImportError:  # a plain counter if tqdm is missing
+        return None
+    return tqdm(total=total, initial=done, unit="episode", file=sys.stderr, smoothing=0.05)
+
+
+def run_jobs(jobs: list[Job], out: Path, config: Config, seed: int,
+             scenes: dict[int, list[Scene]] | None, workers: int) -> None:
+    """Run the jobs not yet in trials.csv, appending each row as it finishes."""
+    path = out / "trials.csv"
+    _drop_torn_line(path)
+    done = {(r["policy"], int(r["n_objects"]), int(r["scene_index"])) for r in read_rows(path)}
+    todo = [j for j in jobs if j.key not in done]
+    bar = _progress(len(jobs), len(jobs) - len(todo))
+    new_file = not path.exists() or path.stat().st_size == 0
+    with path.open("a", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS)
+        if new_file:
+            writer.writeheader()
+        for row in _results(todo, config, seed, scenes, workers):
+            writer.writerow(row)
+            handle.flush()
+            os.fsync(handle.fileno())
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+
+
+def _results(todo: list[Job], config: Config, seed: int, scenes, workers: int) -> Iterable[dict]:
+    if workers <= 1:
+        _init_worker(config, seed, scenes)
+        yield from map(_run, todo)
+        return
+    context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
+    with context.Pool(workers, _init_worker, (config, seed, scenes)) as pool:
+        yield from pool.imap_unordered(_run, todo, chunksize=1)
+
+
+# --- the table and the plot -------------------------------------------------------------------
+
+
+def summarise(rows: list[dict], policies: list[str], objects: list[int]) -> dict:
+    """Per (policy, n): success rate (%), and steps' median and quartiles over successes."""
+    out = {}
+    for p in policies:
+        for n in objects:
+            cell = [r for r in rows if r["policy"] == p and int(r["n_objects"]) == n]
+            if not cell:
+                continue
+            wins = [int(r["steps"]) for r in cell if int(r["success"])]
+            times = [float(r["mean_decision_s"]) for r in cell]
+            q1, med, q3 = (np.percentile(wins, [25, 50, 75]) if wins else (np.nan,) * 3)
+            out[(p, n)] = {"trials": len(cell), "sr": 100.0 * len(wins) / len(cell),
+                           "median": med, "q1": q1, "q3": q3,
+                           "decision_s": float(np.mean(times))}
+    return out
+
+
+def _num(x: float) -> str:
+    return "–" if np.isnan(x) else f"{x:g}"
+
+
+def table_markdown(summary: dict, policies: list[str], objects: list[int]) -> str:
+    head = "| Policy | Metric | " + " | ".join(f"{n} objs" for n in objects) + " |"
+    lines = [head, "|" + "---|" * (len(objects) + 2)]
+    for p in policies:
+        cells = [summary.get((p, n)) for n in objects]
+        sr = [f"{c['sr']:.0f}%" if c else "" for c in cells]
+        steps = [f"{_num(c['median'])} ({_num(c['q1'])} – {_num(c['q3'])})" if c else ""
+                 for c in cells]
+        secs = [f"{1000 * c['decision_s']:.0f} ms" if c else "" for c in cells]
+        lines.append(f"| {p} | SR | " + " | ".join(sr) + " |")
+        lines.append("|  | Steps | " + " | ".join(steps) + " |")
+        lines.append("|  | Decision | " + " | ".join(secs) + " |")
+    trials = sorted({c["trials"] for c in summary.values()})
+    note = (f"\nSR: success rate; Steps: median (first – third quartile) over successful "
+            f"episodes; Decision: mean perception + ranking time per step. Trials per cell: "
+            f"{', '.join(map(str, trials))}.\n")
+    return "\n".join(lines) + "\n" + note
+
+
+def plot(summary: dict, policies: list[str], objects: list[int], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_sr, ax_steps, ax_time) = plt.subplots(1, 3, figsize=(14, 4))
+    for p in policies:
+        ns = [n for n in objects if (p, n) in summary]
+        cells = [summary[(p, n)] for n in ns]
+        ax_sr.plot(ns, [c["sr"] for c in cells], marker="o", label=p)
+        med = np.array([c["median"] for c in cells])
+        err = np.array([[c["median"] - c["q1"] for c in cells],
+                        [c["q3"] - c["median"] for c in cells]])
+        ax_steps.errorbar(ns, med, yerr=err, marker="o", capsize=3, label=p)
+        ax_time.plot(ns, [1000 * c["decision_s"] for c in cells], marker="o", label=p)
+    ax_sr.set(xlabel="occluding objects", ylabel="success rate (%)", ylim=(0, 105))
+    ax_steps.set(xlabel="occluding objects", ylabel="steps (median, quartiles)")
+    ax_time.set(xlabel="occluding objects", ylabel="decision time per step (ms)", yscale="log")
+    for ax in (ax_sr, ax_steps, ax_time):
+        ax.grid(alpha=0.3)
+    ax_sr.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# --- the command ------------------------------------------------------------------------------
+
+
+def _int_list(text: str, name: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise CliError(f"--{name} must be a comma-separated list of integers, got {text!r}"
+                       ) from None
+    if not values or min(values) < 1:
+        raise CliError(f"--{name} needs positive integers, got {text!r}")
+    return values
+
+
+def _load_scene_file(path: Path, config: Config) -> dict[int, list[Scene]]:
+    by_n: dict[int, list[Scene]] = {}
+    for scene in load_scenes(path, config.shelf):
+        by_n.setdefault(scene.n_objects, []).append(scene)
+    return by_n
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m staxbt.bench", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_config_argument(parser)
+    parser.add_argument("--preset", choices=sorted(PRESETS),
+                        help="the paper's experiment: table1 (DARSS, baseline, oracle) or "
+                             "table2 (the ablations)")
+    parser.add_argument("--policies", help="comma-separated policy names, e.g. darss,baseline")
+    parser.add_argument("--objects", help="comma-separated object counts, e.g. 6,8,10")
+    parser.add_argument("--trials", type=int, help="episodes per policy and object count")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the generated scene sets")
+    parser.add_argument("--scenes", type=Path, help="read scenes from a .jsonl instead")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="parallel processes (default: all cores)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return run_cli(lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    preset = PRESETS.get(args.preset, {})
+    policies_text = args.policies or preset.get("policies")
+    objects_text = args.objects or preset.get("objects")
+    if not policies_text or not objects_text:
+        raise CliError("give --preset, or both --policies and --objects")
+    policies = [str(parse_spec(p)) for p in policies_text.split(",") if p.strip()]
+    objects = _int_list(objects_text, "objects")
+    trials = args.trials or preset.get("trials", 100)
+    if trials < 1 or args.workers < 1:
+        raise CliError("--trials and --workers must be at least 1")
+    scenes = _load_scene_file(args.scenes, config) if args.scenes else None
+    _check_manifest(args.out, _manifest(args, config))
+    jobs = _jobs(policies, objects, trials, scenes)
+    start = time.perf_counter()
+    run_jobs(jobs, args.out, config, args.seed, scenes, args.workers)
+    elapsed = time.perf_counter() - start
+    summary = summarise(read_rows(args.out / "trials.csv"), policies, objects)
+    table = table_markdown(summary, policies, objects)
+    (args.out / "table.md").write_text(table)
+    plot(summary, policies, objects, args.out / "results.png")
+    print(table)
+    print(f"{len(jobs)} episodes ({elapsed:.0f} s this run, {args.workers} worker(s)); "
+          f"wrote {args.out / 'trials.csv'}, table.md, results.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

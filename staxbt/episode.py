@@ -1,0 +1,109 @@
+"""One mechanical-search episode: observe, believe, rank, execute the first feasible action.
+
+This loop is the paper's §3 episode, shared by the benchmark and (through the same pieces) the
+behaviour tree. It ends with success when the target's visibility reaches V, or with failure
+at the horizon or when no ranked action is feasible; it never raises for a scene.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+from staxbt.config import Config
+from staxbt.perception.belief import Belief, perceive
+from staxbt.policies.base import PolicyBase, PolicySpec, make_policy
+from staxbt.render.camera import Camera
+from staxbt.robots.base import Outcome, Robot
+from staxbt.robots.foss import FossRobot
+from staxbt.world.action import Action
+from staxbt.world.scene import Scene
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One executed step: what was chosen, what happened, and what it cost to decide."""
+
+    action: Action
+    outcome: Outcome
+    visibility: float  # after the step
+    decision_s: float  # perception + ranking before the step
+    ranked: int  # actions the policy ranked
+    infeasible: int  # ranked actions tried and refused before this one
+
+
+@dataclass
+class EpisodeResult:
+    success: bool
+    steps: int
+    failure_reason: str = ""
+    records: list[StepRecord] = field(default_factory=list)
+    initial_visibility: float = 0.0
+    final_visibility: float = 0.0
+
+    @property
+    def decision_times(self) -> list[float]:
+        return [r.decision_s for r in self.records]
+
+    @property
+    def mean_decision_s(self) -> float:
+        times = self.decision_times
+        return sum(times) / len(times) if times else 0.0
+
+
+def execute_first_feasible(robot: Robot, ranked: list[Action]) -> tuple[Action | None, Outcome,
+                                                                        int]:
+    """Try the ranked actions in order; return the one executed, its outcome, refusals."""
+    refused = 0
+    last = Outcome("refused", "the policy ranked no action")
+    for action in ranked:
+        outcome = robot.execute(action)
+        if outcome.executed:
+            return action, outcome, refused
+        refused += 1
+        last = outcome
+    return None, last, refused
+
+
+def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
+                seed: int = 0) -> EpisodeResult:
+    """Run until visibility >= V (success), ``horizon`` steps or no feasible action."""
+    truth = getattr(robot, "true_state", None)
+    policy.reset(truth=truth, seed=seed)
+    threshold = config.episode.visibility_threshold
+    start = time.perf_counter()
+    belief: Belief = perceive(robot.observe(), config)
+    result = EpisodeResult(False, 0, initial_visibility=belief.visibility)
+    perceive_s = time.perf_counter() - start
+    while belief.visibility < threshold:
+        if result.steps >= horizon:
+            result.failure_reason = f"horizon of {horizon} steps reached"
+            break
+        start = time.perf_counter()
+        ranked = policy.rank(belief)
+        decision = perceive_s + time.perf_counter() - start
+        action, outcome, refused = execute_first_feasible(robot, ranked)
+        if action is None:
+            result.failure_reason = (f"no feasible action among {len(ranked)} ranked"
+                                     + (f" (last refusal: {outcome.reason})" if ranked else ""))
+            break
+        result.steps += 1
+        start = time.perf_counter()
+        belief = perceive(robot.observe(), config, belief)
+        perceive_s = time.perf_counter() - start
+        result.records.append(StepRecord(action, outcome, belief.visibility, decision,
+                                         len(ranked), refused))
+    result.success = belief.visibility >= threshold
+    result.final_visibility = belief.visibility
+    return result
+
+
+def run_trial(scene: Scene, policy: str | PolicySpec, config: Config,
+              horizon: int | None = None) -> EpisodeResult:
+    """One benchmark episode on ``foss``: the policy's preprocessing, then the episode."""
+    camera = Camera.from_config(config.camera)
+    agent = make_policy(policy, config, camera)
+    prepared = replace(scene, state=agent.preprocess(scene.state))
+    robot = FossRobot(config, prepared)
+    steps = config.horizon(scene.n_objects) if horizon is None else horizon
+    return run_episode(robot, agent, config, steps, seed=scene.seed or 0)

@@ -1,0 +1,115 @@
+"""The policy interface and the registry of policies by name.
+
+A policy ranks the generated actions of a belief, best first; the episode runner and the
+behaviour tree execute the first feasible one. A policy is named in the registry and may take
+parameters, written ``name:key=value,key=value`` (e.g. ``mctsss:k=2,m=500``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol
+
+from staxbt.config import Config
+from staxbt.perception.belief import Belief
+from staxbt.render.camera import Camera
+from staxbt.world.action import Action
+from staxbt.world.state import ShelfState
+
+
+class PolicyError(ValueError):
+    """A policy name or parameter is unusable."""
+
+
+class Policy(Protocol):
+    """Ranks actions; ``reset`` starts an episode (a policy may keep state across steps)."""
+
+    name: str
+
+    def rank(self, belief: Belief) -> list[Action]: ...
+
+    def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None: ...
+
+    def preprocess(self, state: ShelfState) -> ShelfState: ...
+
+
+@dataclass
+class PolicyBase:
+    """Defaults shared by the policies: no episode state, no preprocessing."""
+
+    config: Config
+    camera: Camera
+    params: dict[str, Any] = field(default_factory=dict)
+    name: ClassVar[str] = ""
+    PARAMS: ClassVar[dict[str, tuple[type, Any, str]]] = {}  # name -> (type, default, doc)
+
+    def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None:
+        """Start an episode; ``truth`` gives the true state to the policies allowed to read it."""
+
+    def preprocess(self, state: ShelfState) -> ShelfState:
+        """Change the shelf before the episode (only DAR (destacked) does)."""
+        return state
+
+    def param(self, key: str) -> Any:
+        return self.params.get(key, self.PARAMS[key][1])
+
+
+_REGISTRY: dict[str, type[PolicyBase]] = {}
+
+
+def register(cls: type[PolicyBase]) -> type[PolicyBase]:
+    """Class decorator: make a policy available under ``cls.name``."""
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def policy_names() -> list[str]:
+    _load_builtins()
+    return sorted(_REGISTRY)
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A parsed ``name:key=value,...`` string."""
+
+    name: str
+    params: tuple[tuple[str, Any], ...] = ()
+
+    def __str__(self) -> str:
+        if not self.params:
+            return self.name
+        return self.name + ":" + ",".join(f"{k}={v}" for k, v in self.params)
+
+
+def parse_spec(text: str) -> PolicySpec:
+    """Parse and validate a policy string against the registry."""
+    _load_builtins()
+    name, _, rest = text.strip().partition(":")
+    if name not in _REGISTRY:
+        raise PolicyError(f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}")
+    cls = _REGISTRY[name]
+    params = []
+    for item in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq or key not in cls.PARAMS:
+            known = ", ".join(f"{k} ({v[2]})" for k, v in cls.PARAMS.items()) or "none"
+            raise PolicyError(f"policy {name!r}: bad parameter {item!r}; parameters: {known}")
+        kind = cls.PARAMS[key][0]
+        try:
+            params.append((key, kind(value)))
+        except ValueError:
+            raise PolicyError(f"policy {name!r}: parameter {key} must be {kind.__name__}, "
+                              f"got {value!r}") from None
+    return PolicySpec(name, tuple(params))
+
+
+def make_policy(spec: str | PolicySpec, config: Config, camera: Camera) -> PolicyBase:
+    """Build a policy from its name (and parameters)."""
+    spec = parse_spec(spec) if isinstance(spec, str) else spec
+    return _REGISTRY[spec.name](config, camera, dict(spec.params))
+
+
+def _load_builtins() -> None:
+    # The policy modules register themselves on import; import them on first use.
+    from staxbt.policies import baseline, darss, oracle  # noqa: F401

@@ -1,0 +1,52 @@
+"""The baseline (paper Eq. 6): the largest reduction of segmentation-mask overlap.
+
+For object i with visible mask M_i and predicted (visible) mask after action a, M^_i(a), the
+score is
+|M_i| - |M^_i(a) intersected with the union of the other objects' masks|: it prefers moving
+large objects to where they overlap nothing, ignoring the camera's perspective and the search
+history (which is why it does worse, as the paper observes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from staxbt.actions.generate import generate_actions
+from staxbt.actions.planning import scene_from_belief
+from staxbt.actions.prediction import View, predicted_mask
+from staxbt.perception.belief import Belief
+from staxbt.policies.base import PolicyBase, register
+from staxbt.policies.darss import rank_by
+from staxbt.world.action import Action
+
+
+@register
+class Baseline(PolicyBase):
+    """Segmentation-mask overlap reduction."""
+
+    name = "baseline"
+
+    def rank(self, belief: Belief) -> list[Action]:
+        actions = generate_actions(scene_from_belief(belief), self.config, self.camera)
+        return rank_by(actions, self.scores(belief, actions))
+
+    def scores(self, belief: Belief, actions: list[Action]) -> np.ndarray:
+        seg = belief.observation.segmentation
+        objects = seg > 0
+        if belief.observation.target_label is not None:
+            objects &= seg != belief.observation.target_label
+        else:
+            objects &= ~belief.target_mask
+        out = np.empty(len(actions))
+        view = View(belief.observation.depth, seg)
+        for k, action in enumerate(actions):
+            obj = belief.object(action.object_id)
+            others = objects & (seg != obj.label)
+            moved = obj.estimate.shifted(action.dx, action.dy, action.dz)
+            prediction = predicted_mask(view, obj.label, moved, self.camera)
+            overlap = 0
+            if prediction is not None:
+                (r0, r1, c0, c1), mask = prediction
+                overlap = int((mask & others[r0:r1, c0:c1]).sum())
+            out[k] = obj.pixels - overlap
+        return out

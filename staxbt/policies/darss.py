@@ -1,0 +1,116 @@
+"""DARSS (paper §4.4, Eq. 2) and the ablations that share its score: DAR, DAR (destacked),
+DARSS(-stack), DARSS(-destack).
+
+The support of object i is sigma_t(i) = sum of P'_t over the columns [l_i, r_i] of its mask;
+an action's score is the reduction sigma_t(i) - sigma_{t+1}(i), with sigma_{t+1} over the
+columns of the object's predicted mask after the action. Scores may be negative (moving an
+object into the distribution). Actions are ranked by decreasing score; ties keep the
+generator's order (pushes, then suction moves, object by object).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from staxbt.actions.generate import DAR, FULL, NO_DESTACK, NO_STACK, ActionSet, generate_actions
+from staxbt.actions.planning import scene_from_belief, scene_from_state
+from staxbt.perception.belief import Belief
+from staxbt.policies.base import PolicyBase, register
+from staxbt.render.renderer import target_visibility
+from staxbt.world.action import Action
+from staxbt.world.first_order import apply_action
+from staxbt.world.state import ShelfState
+
+
+def column_support(prefix: np.ndarray, columns: tuple[int, int] | None) -> float:
+    """sum of P'_t over columns [l, r] from its prefix sums (0 for no columns)."""
+    if columns is None:
+        return 0.0
+    first, last = columns
+    return float(prefix[last + 1] - prefix[first])
+
+
+def support_reduction(belief: Belief, actions: list[Action]) -> np.ndarray:
+    """Delta sigma of every action (Eq. 2)."""
+    prefix = np.concatenate([[0.0], np.cumsum(belief.p_target)])
+    now = {o.id: column_support(prefix, o.columns) for o in belief.objects}
+    return np.array([now[a.object_id] - column_support(prefix, a.columns) for a in actions])
+
+
+def rank_by(actions: list[Action], scores: np.ndarray) -> list[Action]:
+    """Best first; a stable sort keeps the generator's order among equal scores."""
+    order = np.argsort(-scores, kind="stable")
+    return [actions[i] for i in order]
+
+
+@register
+class Darss(PolicyBase):
+    """Distribution Area Reduction for Stacked Shelves."""
+
+    name = "darss"
+    kinds: ActionSet = FULL
+
+    def rank(self, belief: Belief) -> list[Action]:
+        actions = generate_actions(scene_from_belief(belief), self.config, self.camera,
+                                   self.kinds)
+        return rank_by(actions, support_reduction(belief, actions))
+
+
+@register
+class DarssNoStack(Darss):
+    """DARSS without stacking actions (paper §5.4)."""
+
+    name = "darss-no-stack"
+    kinds = NO_STACK
+
+
+@register
+class DarssNoDestack(Darss):
+    """DARSS without destacking actions (paper §5.4)."""
+
+    name = "darss-no-destack"
+    kinds = NO_DESTACK
+
+
+@register
+class Dar(Darss):
+    """DAR (Huang et al. 2020): pushes and rearrangements only."""
+
+    name = "dar"
+    kinds = DAR
+
+
+@register
+class DarDestacked(Dar):
+    """DAR on a shelf first destacked while floor space allows (paper §5.4)."""
+
+    name = "dar-destacked"
+
+    def preprocess(self, state: ShelfState) -> ShelfState:
+        return destack_all(state, self)
+
+
+def destack_all(state: ShelfState, policy: PolicyBase) -> ShelfState:
+    """Move every stack top to the floor, top down, until no stack or no floor space is left.
+
+    Each top goes to the first generated floor placement that keeps the target fully hidden
+    (the preprocessing must not do the search's work), or else the first one that fits.
+    """
+    config, camera = policy.config, policy.camera
+    while True:
+        actions = [a for a in generate_actions(scene_from_state(state), config, camera)
+                   if a.kind == "destack"]
+        if not actions:
+            return state
+        moved = None
+        for action in actions:
+            result = apply_action(state, action, config.actions)
+            if result.status != "done":
+                continue
+            if target_visibility(result.state, camera) == 0.0:
+                moved = result.state
+                break
+            moved = moved or result.state
+        if moved is None:
+            return state
+        state = moved

@@ -1,0 +1,73 @@
+"""The benchmark: its CSV, resuming after an interruption, its table and its plot."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+
+from staxbt.bench import COLUMNS, main, read_rows, summarise, table_markdown
+
+REQUIRED = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps",
+            "mean_decision_s", "failure_reason"]
+
+
+def _bench(out, *extra):
+    return main(["--policies", "darss,oracle", "--objects", "6", "--workers", "1",
+                 "--out", str(out), *extra])
+
+
+def test_csv_schema_table_and_plot(tmp_path, capsys):
+    assert _bench(tmp_path, "--trials", "3") == 0
+    with (tmp_path / "trials.csv").open() as handle:
+        reader = csv.DictReader(handle)
+        assert reader.fieldnames[:len(REQUIRED)] == REQUIRED
+        rows = list(reader)
+    assert len(rows) == 6
+    assert {r["policy"] for r in rows} == {"darss", "oracle"}
+    for r in rows:
+        assert r["success"] in ("0", "1") and int(r["steps"]) >= 0
+        assert float(r["mean_decision_s"]) >= 0 and int(r["scene_seed"]) >= 0
+    table = (tmp_path / "table.md").read_text()
+    assert "| darss | SR |" in table and "| oracle | SR |" in table and "6 objs" in table
+    assert (tmp_path / "results.png").stat().st_size > 1000
+    assert "6 episodes" in capsys.readouterr().out
+
+
+def test_an_interrupted_run_resumes_without_recomputing(tmp_path):
+    assert _bench(tmp_path, "--trials", "2") == 0
+    first = read_rows(tmp_path / "trials.csv")
+    # Simulate a crash in the middle of writing a row.
+    with (tmp_path / "trials.csv").open("a") as handle:
+        handle.write("darss,6,2,123,1,")
+    assert len(read_rows(tmp_path / "trials.csv")) == 4  # the torn line is ignored
+    assert _bench(tmp_path, "--trials", "3") == 0
+    rows = read_rows(tmp_path / "trials.csv")
+    keys = [(r["policy"], r["scene_index"]) for r in rows]
+    assert len(rows) == 6 and len(set(keys)) == 6
+    assert rows[:4] == first  # the finished episodes were kept, not run again
+
+
+def test_other_arguments_are_refused_instead_of_mixed(tmp_path, capsys):
+    assert _bench(tmp_path, "--trials", "1") == 0
+    assert _bench(tmp_path, "--trials", "1", "--seed", "9") == 2
+    assert "other seed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args", [["--policies", "nope", "--objects", "6"],
+                                  ["--policies", "darss", "--objects", "six"],
+                                  ["--policies", "darss"]])
+def test_bad_arguments_exit_2(tmp_path, args, capsys):
+    assert main([*args, "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.startswith("error:")
+
+
+def test_the_table_reports_median_and_quartiles_over_successes():
+    rows = [{"policy": "p", "n_objects": "6", "success": s, "steps": k, "mean_decision_s": "0.1"}
+            for s, k in (("1", "1"), ("1", "2"), ("1", "3"), ("1", "4"), ("0", "12"))]
+    summary = summarise(rows, ["p"], [6])
+    cell = summary[("p", 6)]
+    assert cell["sr"] == 80 and cell["median"] == 2.5 and (cell["q1"], cell["q3"]) == (1.75, 3.25)
+    assert "| p | SR | 80% |" in table_markdown(summary, ["p"], [6])
+    assert "2.5 (1.75 – 3.25)" in table_markdown(summary, ["p"], [6])
+    assert COLUMNS[:len(REQUIRED)] == REQUIRED
