@@ -43,8 +43,8 @@ COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps
            "max_decision_s", "wall_s"]
 
 PRESETS = {
-    "table1": {"policies": "darss,baseline,oracle", "objects": "6,8,10,12,14,16",
-               "trials": 100},
+    "table1": {"policies": "darss,baseline,oracle,mctsss:k=2,m=500",
+               "objects": "6,8,10,12,14,16", "trials": 100},
     "table2": {"policies": "dar,dar-destacked,darss-no-destack,darss-no-stack,darss",
                "objects": "6,8,10,12,14,16,20", "trials": 100},
 }
@@ -262,6 +262,20 @@ def plot(summary: dict, policies: list[str], objects: list[int], path: Path) -> 
 # --- the command ------------------------------------------------------------------------------
 
 
+def split_policies(text: str) -> list[str]:
+    """``darss,mctsss:k=2,m=500`` -> ["darss", "mctsss:k=2,m=500"]: a ``key=value`` item
+    continues the policy before it."""
+    out: list[str] = []
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            continue
+        if "=" in item and ":" not in item and out:
+            out[-1] += "," + item
+        else:
+            out.append(item)
+    return out
+
+
 def _int_list(text: str, name: str) -> list[int]:
     try:
         values = [int(v) for v in text.split(",") if v.strip()]
@@ -310,7 +324,7 @@ def _main(args: argparse.Namespace) -> int:
     objects_text = args.objects or preset.get("objects")
     if not policies_text or not objects_text:
         raise CliError("give --preset, or both --policies and --objects")
-    policies = [str(parse_spec(p)) for p in policies_text.split(",") if p.strip()]
+    policies = [str(parse_spec(p)) for p in split_policies(policies_text)]
     objects = _int_list(objects_text, "objects")
     trials = args.trials or preset.get("trials", 100)
     if trials < 1 or args.workers < 1:

@@ -149,12 +149,30 @@ class _Generator:
 
     # --- pushes ---------------------------------------------------------------------------
 
+    def _push_free(self, o: PlanningObject, direction: int) -> float:
+        """How far the object surely slides along ``direction`` before it could touch anything.
+
+        Only the object's leading face sweeps new space, and it lies between the inner and
+        the outer prism's faces on that side; what lies wholly behind the inner face (however
+        far the outer box reaches back into it) stays beside or behind the object.
+        """
+        tol = self.p.contact_tolerance
+        p, a = o.outer, o.inner
+        if p.circle:  # fitted circles are tight: slide the whole of it
+            lead = p
+        elif direction > 0:
+            lead = box(a.x1, p.x1, p.y0, p.y1, p.z0, p.z1)
+        else:
+            lead = box(p.x0, a.x0, p.y0, p.y1, p.z0, p.z1)
+        ahead = [(i, q) for i, q in zip(self.ids, self.prisms, strict=True)
+                 if i != o.id and (q.x1 > a.x1 + tol if direction > 0 else q.x0 < a.x0 - tol)]
+        free, _ = push_free_distance(lead, ahead, self.shelf, direction, tol)
+        return free
+
     def pushes(self, o: PlanningObject) -> list[Action]:
-        obstacles = [(i, p) for i, p in zip(self.ids, self.prisms, strict=True) if i != o.id]
         out = []
         for direction in (1, -1):
-            free, _ = push_free_distance(o.outer, obstacles, self.shelf, direction,
-                                         self.p.contact_tolerance)
+            free = self._push_free(o, direction)
             if free < self.p.push_min_distance:
                 continue
             dx = direction * free

@@ -107,6 +107,7 @@ class _Fit:
     top_occluded: bool
     pixel: float  # metres per pixel at the object's farthest point
     contact: np.ndarray  # (k, 2) floor (x, y) of its lowest seen pixels
+    below: frozenset[int] = frozenset()  # labels of nearer things just below its lowest pixels
 
 
 def _column_points(s: _Segment, z_top: float, level: float) -> np.ndarray:
@@ -119,15 +120,24 @@ def _column_points(s: _Segment, z_top: float, level: float) -> np.ndarray:
     return s.points[keep][:, :2]
 
 
-def _occluded(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
-              margin: float) -> bool:
-    """Whether any picked pixel's neighbour (dr, dc) outside the segment is nearer."""
+def _nearer_neighbours(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
+                       margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each picked pixel: is its neighbour (dr, dc) nearer (or off the image), and whose."""
     h, w = obs.depth.shape
     rows, cols = s.rows[pick] + dr, s.cols[pick] + dc
     inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-    rows, cols, own = rows[inside], cols[inside], s.depth[pick][inside]
-    other = obs.segmentation[rows, cols] != s.label
-    return bool(np.any(obs.depth[rows, cols][other] < own[other] - margin))
+    r, c = np.where(inside, rows, 0), np.where(inside, cols, 0)
+    nearer = ~inside | (obs.depth[r, c] < s.depth[pick] - margin)
+    return nearer, np.where(inside, obs.segmentation[r, c], -1)
+
+
+def _occluded(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
+              margin: float) -> bool:
+    """Whether no picked pixel has a clearly farther neighbour on that side: then the edge
+    there is nowhere in view (a box's edge seen against the background in one row bounds it
+    in every row; a neighbour at about the same depth may hide it)."""
+    nearer, _ = _nearer_neighbours(s, pick, obs, dr, dc, -margin)
+    return bool(nearer.all())
 
 
 def _fit(s: _Segment, obs: Observation, config: Config) -> _Fit:
@@ -136,9 +146,7 @@ def _fit(s: _Segment, obs: Observation, config: Config) -> _Fit:
     x, y, z = s.points[:, 0], s.points[:, 1], s.points[:, 2]
     z_max, y_max = float(z.max()), float(y.max())
     on_top = (np.abs(z - z_max) < level) & (z_max < cam.position[2] - flat)
-    # Only a horizontal face puts two pixels of one column at the same height.
-    cols_on_top = s.cols[on_top]
-    has_top = len(cols_on_top) > len(np.unique(cols_on_top))
+    has_top = _is_top_face(s, on_top, y_max, flat, level)
     on_top &= has_top
     pixel = float(s.depth.max()) / min(cam.fx, cam.fy)  # metres per pixel, at the farthest
     occ = _Occlusion(s, obs, pc.occlusion_margin)
@@ -147,14 +155,17 @@ def _fit(s: _Segment, obs: Observation, config: Config) -> _Fit:
     elif not occ.top:
         top_out, top_known = z_max + pixel, True
     else:
-        top_out, top_known = config.shelf.max_stack_top, False
+        bound = _top_from_rays_above(s, obs, pc.occlusion_margin)
+        top_out = min(config.shelf.max_stack_top, max(bound, z_max))
+        top_known = bound < np.inf
     xy = _column_points(s, z_max, pc.level_tolerance)
     shape, (cx, cy, r) = _classify(xy, config)
     if shape == "cylinder":
         r = float(np.clip(r, *oc.cylinder_radius))
         return _Fit("cylinder", cylinder(cx, cy, max(r - grow, grow), 0.0, z_max),
                     cylinder(cx, cy, r + grow, 0.0, top_out), cy + r, z_max, top_known, True,
-                    (True, True), float(z.min()), occ.bottom, occ.top, pixel, _lowest(s, pixel))
+                    (True, True), float(z.min()), occ.bottom, occ.top, pixel, _lowest(s, pixel),
+                    occ.below)
     w_min, w_max = oc.cuboid_width[0], max(oc.cuboid_width[1], 2 * oc.cylinder_radius[1])
     d_min, d_max = oc.cuboid_depth[0], max(oc.cuboid_depth[1], 2 * oc.cylinder_radius[1])
     (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
@@ -185,7 +196,50 @@ def _fit(s: _Segment, obs: Observation, config: Config) -> _Fit:
                 0.0, max(top_out, z_max))
     return _Fit("cuboid", inner, outer, y_max, z_max, top_known, depth_known and front_known,
                 (not occ.right, not occ.left), float(z.min()), occ.bottom, occ.top, pixel,
-                _lowest(s, pixel))
+                _lowest(s, pixel), occ.below)
+
+
+def _is_top_face(s: _Segment, level_pixels: np.ndarray, y_front: float, flat: float,
+                 level: float) -> bool:
+    """Whether the segment's highest, level pixels are a top face rather than a top edge.
+
+    Only a horizontal face puts two pixels of one column at the same height. A top face one
+    row tall fills its whole row with level pixels behind the front, all at one depth; a
+    side face's or a cylinder's top row changes depth (and so height) across the row.
+    """
+    cols = s.cols[level_pixels]
+    if len(cols) > len(np.unique(cols)):
+        return True
+    if not level_pixels.any():
+        return False
+    row = s.rows == s.rows[level_pixels].min()
+    ys = s.points[row, 1]
+    return (int(row.sum()) >= 2 and bool(level_pixels[row].all())
+            and float(ys.max()) < y_front - flat and float(ys.max() - ys.min()) < level)
+
+
+def _top_from_rays_above(s: _Segment, obs: Observation, margin: float) -> float:
+    """An upper bound on the top from rays that pass above it, past nearer occluders.
+
+    In each column, the first pixel above the segment that sees something clearly farther
+    than the object shows a ray that misses the object; where that ray rises (above the
+    horizon) it is lowest at the object's front, so the top lies below it there.
+    """
+    cam = obs.camera
+    pz = cam.position[2]
+    best = np.inf
+    top_pick = _col_extreme(s, low=True)
+    for row, col, own in zip(s.rows[top_pick], s.cols[top_pick], s.depth[top_pick],
+                             strict=True):
+        above = obs.depth[:row, col]
+        free = np.flatnonzero(above >= own + margin)
+        if not len(free):
+            continue
+        v = int(free[-1])  # the nearest such row above the object
+        slope = float(cam.row_slope(v))
+        if slope > 0:  # a rising ray: lowest over the object at its front
+            best = min(best, pz + slope * float(own))
+    return best
 
 
 def _ambiguous_fit(s: _Segment, config: Config, occ: _Occlusion, pixel: float, top_out: float,
@@ -206,7 +260,7 @@ def _ambiguous_fit(s: _Segment, config: Config, occ: _Occlusion, pixel: float, t
     k = int(np.argmax(y))
     inner = box(float(x[k]), float(x[k]), float(y[k]), float(y[k]), 0.0, z_max)
     return _Fit("unknown", inner, outer, y_max, z_max, top_known, False, (False, False),
-                float(z.min()), occ.bottom, occ.top, pixel, _lowest(s, pixel))
+                float(z.min()), occ.bottom, occ.top, pixel, _lowest(s, pixel), occ.below)
 
 
 def _lowest(s: _Segment, pixel: float) -> np.ndarray:
@@ -222,7 +276,10 @@ class _Occlusion:
         self.left = _occluded(s, _row_extreme(s, low=True), obs, 0, -1, margin)
         self.right = _occluded(s, _row_extreme(s, low=False), obs, 0, 1, margin)
         self.top = _occluded(s, _col_extreme(s, low=True), obs, -1, 0, margin)
-        self.bottom = _occluded(s, _col_extreme(s, low=False), obs, 1, 0, margin)
+        bottom = _col_extreme(s, low=False)
+        nearer, labels = _nearer_neighbours(s, bottom, obs, 1, 0, margin)
+        self.bottom = bool(nearer.any())
+        self.below = frozenset(int(v) for v in labels[nearer])  # what is just in front below
 
 
 def _ray_reaches(s: _Segment, obs: Observation, row: int, col: int, depth: float) -> bool:
@@ -439,15 +496,14 @@ def _support_of(label: int, fits: dict[int, _Fit], cam: Camera, config: Config) 
             continue  # sticks out beyond it in x
         if fit.front > f.outer.y1 + tol or fit.inner.y0 < f.outer.y0 - tol:
             continue  # reaches in front of it or behind it
-        if f.top < cam.position[2] - tol:
-            if not f.top - eps <= fit.z_low <= f.top + fit.pixel + eps:
-                continue
+        if f.top < cam.position[2] - tol and f.top - eps <= fit.z_low <= f.top + fit.pixel + eps:
             if _inside(f.inner, fit.contact, tol):  # the contact lies on the candidate's top
                 resting.append((abs(fit.z_low - f.top), other))
             else:  # or just behind it: the sightline over its back edge looks the same
                 maybe.append(other)
-        elif fit.z_low >= f.top - eps:
-            maybe.append(other)
+        elif fit.z_low >= f.top - eps and (fit.below - {other, 0, -1}
+                                           or f.top >= cam.position[2] - tol):
+            maybe.append(other)  # the contact is hidden, by a third object or by its edge
     if resting:
         return _Support(min(resting)[1], True)
     if not fit.bottom_occluded:

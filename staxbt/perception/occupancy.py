@@ -36,6 +36,53 @@ _COVERAGE = 0.95  # an explaining pose covers this share of the best pose's targ
 
 
 @dataclass(frozen=True)
+class DepthView:
+    """Lookup tables of one depth image: suffix maxima, observed heights, next rows below."""
+
+    depth: np.ndarray
+    suffix_max: np.ndarray
+    z_obs: np.ndarray
+    below: dict[float, np.ndarray]
+    target_mask: np.ndarray | None
+    grown: np.ndarray | None = None  # target pixels with their slack, treated as the target
+    local: np.ndarray | None = None  # for a partial view: image column -> its column here
+    full_grown: np.ndarray | None = None  # a partial view's whole-image ``grown``
+
+    @property
+    def image_grown(self) -> np.ndarray | None:
+        return self.grown if self.local is None else self.full_grown
+
+    @property
+    def collapse(self) -> bool:
+        return self.target_mask is not None
+
+
+@dataclass(frozen=True)
+class Tables:
+    """One aspect ratio's occupancy of one depth image, as exact integer bookkeeping."""
+
+    ratio: float
+    seen: np.ndarray  # (E,) bool: would this (pose, column) show the target?
+    bad: np.ndarray  # (P,) int: columns of each pose that would show it
+    hits: np.ndarray  # (P,) int: observed objects each pose would interpenetrate
+    explains: np.ndarray  # (P,) bool: covers the visible target pixels (always, if none)
+    columns: np.ndarray  # (W,) silhouette pixels of the possible poses per column (integers)
+
+    @property
+    def possible(self) -> np.ndarray:
+        return (self.bad == 0) & (self.hits == 0) & self.explains
+
+    @property
+    def count(self) -> int:
+        return int(self.possible.sum())
+
+    @property
+    def p1d(self) -> np.ndarray:
+        count = self.count
+        return self.columns / count if count else np.zeros_like(self.columns)
+
+
+@dataclass(frozen=True)
 class Occupancy:
     """The distribution for one target aspect ratio (height : width)."""
 
@@ -44,6 +91,8 @@ class Occupancy:
     p1d: np.ndarray  # (W,) float64
     possible: np.ndarray  # (ny, nx) bool over the pose grid
     collapsed: bool  # the target was partly visible and the poses had to explain it
+    tables: Tables | None = None  # the bookkeeping it came from (for incremental updates)
+    view: DepthView | None = None
 
     @property
     def n_possible(self) -> int:
@@ -73,8 +122,15 @@ class OccupancyModel:
         self.xs = _grid(xmin + t.width / 2, xmax - t.width / 2, config.occupancy.pose_step_x)
         self.ys = _grid(ymin + t.depth / 2, ymax - t.depth / 2, config.occupancy.pose_step_y)
         gx, gy = np.meshgrid(self.xs, self.ys)
-        self.entries = self._chords(gx.ravel(), gy.ravel())
+        self._gx, self._gy = gx.ravel(), gy.ravel()
+        self.entries = self._chords(self._gx, self._gy)
         self.bands = {r: self._bands(self.entries, h) for r, h in self.heights.items()}
+        self._rows = {r: np.maximum(b["sil1"] - b["sil0"] + 1, 0).astype(np.float64)
+                      for r, b in self.bands.items()}  # silhouette pixels per entry
+        e = self.entries
+        self._pose_start = np.searchsorted(e.pose, np.arange(len(self._gx) + 1))
+        self._by_col = np.argsort(e.col, kind="stable")
+        self._col_start = np.searchsorted(e.col[self._by_col], np.arange(camera.width + 1))
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -136,36 +192,97 @@ class OccupancyModel:
         inside observed objects; ``target_mask`` marks visible target pixels, whose presence
         collapses the distribution onto the poses that explain them.
         """
-        depth = np.asarray(depth, dtype=np.float64)
-        collapse = target_mask is not None and bool(target_mask.any())
-        if collapse:
-            # The target hides nothing of itself; a grid pose a little off the true one may
-            # cover a couple of pixels beside the visible target, so those count as target too.
-            depth = np.where(_dilate(target_mask, _COLLAPSE_SLACK), 0.0, depth)
-        suffix_max = _suffix_max(depth)
-        z_obs = self.camera.position[2] + self.camera.row_slope(
-            np.arange(depth.shape[0]))[:, None] * depth
-        if collapse:
-            z_obs = np.where(_dilate(target_mask, _COLLAPSE_SLACK), np.inf, z_obs)
+        view = self.view(depth, target_mask)
         out = {}
-        for ratio, h in self.heights.items():
-            out[ratio] = self._one(ratio, h, suffix_max, z_obs, obstacles,
-                                   target_mask if collapse else None)
+        for ratio in self.heights:
+            t = self.tables(ratio, view, obstacles)
+            p2d = self._splat(self.bands[ratio], t.possible)
+            out[ratio] = Occupancy(ratio, p2d, t.p1d, t.possible.reshape(self.grid_shape),
+                                   view.collapse, t, view)
         return out
 
-    def _one(self, ratio: float, h: float, suffix_max: np.ndarray, z_obs: np.ndarray,
-             obstacles: list[Prism], target_mask: np.ndarray | None) -> Occupancy:
+    def view(self, depth: np.ndarray, target_mask: np.ndarray | None = None) -> DepthView:
+        """The lookup tables of a depth image (see the module doc)."""
+        collapse = target_mask is not None and bool(target_mask.any())
+        # The target hides nothing of itself; a grid pose a little off the true one may cover
+        # a couple of pixels beside the visible target, so those count as target too.
+        grown = _dilate(target_mask, _COLLAPSE_SLACK) if collapse else None
+        return self._view(depth, grown, target_mask if collapse else None)
+
+    def _view(self, depth: np.ndarray, grown: np.ndarray | None,
+              target_mask: np.ndarray | None) -> DepthView:
+        depth = np.asarray(depth, dtype=np.float64)
+        if grown is not None:
+            depth = np.where(grown, 0.0, depth)
+        z_obs = self.camera.position[2] + self.camera.row_slope(
+            np.arange(depth.shape[0]))[:, None] * depth
+        if grown is not None:
+            z_obs = np.where(grown, np.inf, z_obs)
+        below = {r: _next_row_below(z_obs, h - _EPS) for r, h in self.heights.items()}
+        return DepthView(depth, _suffix_max(depth), z_obs, below, target_mask, grown)
+
+    def tables(self, ratio: float, view: DepthView, obstacles: list[Prism]) -> Tables:
+        """The occupancy of ``view`` for one aspect ratio, from scratch."""
         e, b = self.entries, self.bands[ratio]
         n_poses = len(self.xs) * len(self.ys)
-        gx, gy = np.meshgrid(self.xs, self.ys)
-        bad = _seen(e, b, suffix_max, z_obs, h, n_poses)
-        bad |= self._collides(gx.ravel(), gy.ravel(), h, obstacles)
-        if target_mask is not None:
-            bad |= ~self._explains(b, target_mask, n_poses)
-        possible = ~bad
-        p2d = self._splat(b, possible)
-        return Occupancy(ratio, p2d, p2d.sum(axis=0), possible.reshape(self.grid_shape),
-                         target_mask is not None)
+        seen = _seen_entries(e.col, e.d_in, b, view.suffix_max, view.below[ratio],
+                             slice(None))
+        bad = np.bincount(e.pose, weights=seen, minlength=n_poses).astype(np.int64)
+        hits = sum((self._collides(self._gx, self._gy, self.heights[ratio], [p]).astype(
+            np.int64) for p in obstacles), np.zeros(n_poses, np.int64))
+        explains = (self._explains(b, view.target_mask, n_poses) if view.target_mask is not None
+                    else np.ones(n_poses, bool))
+        possible = (bad == 0) & (hits == 0) & explains
+        columns = np.bincount(e.col, weights=self._rows[ratio] * possible[e.pose],
+                              minlength=self.camera.width)
+        return Tables(ratio, seen, bad, hits, explains, columns)
+
+    def changed_view(self, parent: DepthView, depth: np.ndarray, cols: np.ndarray) -> DepthView:
+        """The tables of ``depth`` in columns ``cols``, where it differs from ``parent``'s.
+
+        Only those columns are kept: :meth:`updated` looks nothing else up.
+        """
+        full = parent.image_grown
+        grown = full[:, cols] if full is not None else None
+        sub = self._view(depth[:, cols], grown, None)
+        local = np.full(self.camera.width, -1, np.int64)
+        local[cols] = np.arange(len(cols))
+        return DepthView(sub.depth, sub.suffix_max, sub.z_obs, sub.below, parent.target_mask,
+                         grown, local, full)
+
+    def updated(self, parent: Tables, view: DepthView, cols: np.ndarray,
+                removed: Prism | None, added: Prism | None) -> Tables:
+        """``parent`` after the depth changed in columns ``cols`` and one obstacle moved.
+
+        Only the (pose, column) entries of the changed columns are tested again, and only the
+        poses whose possibility changed are added or taken out: exact integer bookkeeping, so
+        the result equals :meth:`tables` on the new image.
+        """
+        ratio = parent.ratio
+        e, b = self.entries, self.bands[ratio]
+        idx = _gather(self._col_start, self._by_col, cols)
+        columns_of = e.col if view.local is None else view.local[e.col]
+        now = _seen_entries(columns_of, e.d_in, b, view.suffix_max, view.below[ratio], idx)
+        flips = idx[now != parent.seen[idx]]  # usually few: count only what changed
+        seen = parent.seen.copy()
+        seen[flips] = ~seen[flips]
+        n_poses = len(parent.bad)
+        bad = parent.bad + np.bincount(e.pose[flips], weights=np.where(seen[flips], 1.0, -1.0),
+                                       minlength=n_poses).astype(np.int64)
+        hits = parent.hits.copy()
+        h = self.heights[ratio]
+        for prism, sign in ((removed, -1), (added, 1)):
+            if prism is not None:
+                hits += sign * self._collides(self._gx, self._gy, h, [prism])
+        possible = (bad == 0) & (hits == 0) & parent.explains
+        flipped = np.flatnonzero(possible != parent.possible)
+        columns = parent.columns.copy()
+        if len(flipped):
+            ent = _gather(self._pose_start, None, flipped)
+            sign = np.where(possible[e.pose[ent]], 1.0, -1.0)
+            columns += np.bincount(e.col[ent], weights=self._rows[ratio][ent] * sign,
+                                   minlength=self.camera.width)
+        return Tables(ratio, seen, bad, hits, parent.explains, columns)
 
     def possible_at(self, xs: np.ndarray, ys: np.ndarray, ratio: float, depth: np.ndarray,
                     obstacles: list[Prism]) -> np.ndarray:
@@ -229,10 +346,30 @@ class OccupancyModel:
 def _seen(e: _Entries, b: dict[str, np.ndarray], suffix_max: np.ndarray, z_obs: np.ndarray,
           h: float, n_poses: int) -> np.ndarray:
     """Poses of which some column would show the target."""
-    seen = suffix_max[b["front"], e.col] > e.d_in + _EPS
-    below = _next_row_below(z_obs, h - _EPS)
-    seen |= (b["top0"] <= b["top1"]) & (below[b["top0"], e.col] <= b["top1"])
+    seen = _seen_entries(e.col, e.d_in, b, suffix_max, _next_row_below(z_obs, h - _EPS),
+                         slice(None))
     return np.bincount(e.pose, weights=seen, minlength=n_poses) > 0
+
+
+def _seen_entries(col: np.ndarray, d_in: np.ndarray, b: dict[str, np.ndarray],
+                  suffix_max: np.ndarray, below: np.ndarray, idx) -> np.ndarray:
+    """Entries ``idx`` whose column would show the target at their pose."""
+    c = col[idx]
+    seen = suffix_max[b["front"][idx], c] > d_in[idx] + _EPS
+    top0, top1 = b["top0"][idx], b["top1"][idx]
+    seen |= (top0 <= top1) & (below[top0, c] <= top1)
+    return seen
+
+
+def _gather(start: np.ndarray, order: np.ndarray | None, keys: np.ndarray) -> np.ndarray:
+    """Indices of the entries of the given groups, from a CSR layout (start offsets)."""
+    first, last = start[keys], start[keys + 1]
+    lengths = last - first
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    offsets = np.repeat(first - np.cumsum(lengths) + lengths, lengths) + np.arange(total)
+    return offsets if order is None else order[offsets]
 
 
 def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
