@@ -53,11 +53,18 @@ class EpisodeResult:
 
 def execute_first_feasible(robot: Robot, ranked: list[Action]) -> tuple[Action | None, Outcome,
                                                                         int]:
-    """Try the ranked actions in order; return the one executed, its outcome, refusals."""
+    """Try the ranked actions in order; return the one executed, its outcome, refusals.
+
+    The same recovery as the default tree (DESIGN.md §3): after a kinematic failure the arm is
+    reset and the action tried once more; a second failure moves on to the next action.
+    """
     refused = 0
     last = Outcome("refused", "the policy ranked no action")
     for action in ranked:
         outcome = robot.execute(action)
+        if outcome.kinematic:
+            robot.reset_arm()
+            outcome = replace(robot.execute(action), details=(("retried after", outcome.reason),))
         if outcome.executed:
             return action, outcome, refused
         refused += 1

@@ -1,19 +1,23 @@
 """The robot interface shared by ``foss``, ``sim`` and ``fetch``, and the outcome of a step.
 
-Every robot observes (:class:`~staxbt.render.observation.Observation`), executes one action and
-resets its arm; what differs is how real the execution is.
+Every robot observes (one :class:`~staxbt.render.observation.Observation` format whatever
+produced it), plans an action into a motion (a kinematic failure is a returned value, not an
+exception), executes a motion over as many :meth:`Robot.step` calls as it takes (so a behaviour
+tree keeps ticking while the arm moves) and resets its arm. :meth:`Robot.execute` does the
+three in one call for the episode runner.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 from staxbt.render.observation import Observation
 from staxbt.world.action import Action
 
 # "done": executed as asked; "stopped": a push ended at a contact; "refused": not executed
-# (state unchanged), e.g. a collision on the path; the others come from real execution.
+# (state unchanged), e.g. a collision on the path; "kinematic_failure": the arm cannot do it;
+# the others are physical outcomes of real execution (the world changed, not as intended).
 OUTCOME_STATUSES = ("done", "stopped", "refused", "kinematic_failure", "suction_lost",
                     "toppled", "knocked", "off_support")
 
@@ -26,11 +30,25 @@ class Outcome:
     reason: str = ""
     blocked_by: str | None = None
     segment: str | None = None  # the motion segment of a kinematic failure
+    details: tuple[tuple[str, Any], ...] = ()  # physical outcomes: (object id, what) pairs
 
     @property
     def executed(self) -> bool:
         """The world changed as a result (possibly not as intended)."""
         return self.status not in ("refused", "kinematic_failure")
+
+    @property
+    def kinematic(self) -> bool:
+        return self.status == "kinematic_failure"
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A planned action: what the robot will do, and for how long (seconds)."""
+
+    action: Action
+    duration: float = 0.0
+    plan: Any = None  # the arm's motion plan, for robots that have an arm
 
 
 class Robot(Protocol):
@@ -40,6 +58,23 @@ class Robot(Protocol):
 
     def observe(self) -> Observation: ...
 
+    def plan(self, action: Action) -> Motion | Outcome: ...
+
+    def start(self, motion: Motion) -> None: ...
+
+    def step(self) -> Outcome | None: ...
+
     def execute(self, action: Action) -> Outcome: ...
 
     def reset_arm(self) -> Outcome: ...
+
+
+def execute_now(robot: Robot, action: Action) -> Outcome:
+    """Plan, start and step a motion to its end (what :meth:`Robot.execute` does)."""
+    motion = robot.plan(action)
+    if isinstance(motion, Outcome):
+        return motion
+    robot.start(motion)
+    while (outcome := robot.step()) is None:
+        pass
+    return outcome

@@ -1,7 +1,8 @@
 """``foss``: the first-order shelf simulator as a robot.
 
 It holds the exact geometric state, renders observations with the project's ray caster and
-executes actions as the collision-checked rigid moves of :mod:`staxbt.world.first_order`.
+executes actions as the collision-checked rigid moves of :mod:`staxbt.world.first_order`. It
+has no arm: planning always succeeds and a motion completes at its first :meth:`step`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from staxbt.config import Config
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, observe_state
 from staxbt.render.renderer import target_visibility
-from staxbt.robots.base import Outcome
+from staxbt.robots.base import Motion, Outcome, execute_now
 from staxbt.world.action import Action
 from staxbt.world.first_order import apply_action
 from staxbt.world.scene import Scene
@@ -27,19 +28,36 @@ class FossRobot:
         self.camera = Camera.from_config(config.camera)
         self.state: ShelfState = scene.state
         self.history: list[tuple[Action, Outcome]] = []
+        self._motion: Motion | None = None
 
     def observe(self) -> Observation:
         return observe_state(self.state, self.camera)
 
-    def execute(self, action: Action) -> Outcome:
+    def plan(self, action: Action) -> Motion:
+        return Motion(action)
+
+    def start(self, motion: Motion) -> None:
+        self._motion = motion
+
+    def step(self) -> Outcome | None:
+        if self._motion is None:
+            raise RuntimeError("step() without a started motion")
+        action, self._motion = self._motion.action, None
         result = apply_action(self.state, action, self.config.actions)
         self.state = result.state
         outcome = Outcome(result.status, result.reason, blocked_by=result.blocked_by)
         self.history.append((action, outcome))
         return outcome
 
+    def execute(self, action: Action) -> Outcome:
+        return execute_now(self, action)
+
     def reset_arm(self) -> Outcome:
         return Outcome("done", "foss has no arm to reset")
+
+    def true_state(self) -> ShelfState:
+        """The exact state (for the oracle and evaluation; other policies never call it)."""
+        return self.state
 
     def true_visibility(self) -> float:
         """Ground-truth visibility (for evaluation only; policies never call this)."""
