@@ -6,9 +6,10 @@ from collections.abc import Callable, Iterator
 
 import py_trees
 import pytest
-from bt_support import EventLog, FakeClock, Runner, make_registry
 
 from staxbt.bt.registry import NodeRegistry
+
+from bt_support import EventLog, FakeClock, Runner, make_registry
 
 
 @pytest.fixture(autouse=True)

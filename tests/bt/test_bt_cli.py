@@ -6,10 +6,10 @@ import io
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from bt_support import S, line_of
-
 from staxbt.bt.cli import main_check, main_model, main_table
 from staxbt.bt.loader import load_tree
+
+from bt_support import S, line_of
 
 DATA = Path(__file__).parent / "data"
 

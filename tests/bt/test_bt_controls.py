@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import py_trees
+
 from bt_support import IDLE, F, R, S, tree_xml
 
 

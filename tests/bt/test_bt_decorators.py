@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from bt_support import IDLE, F, R, S, tree_xml
 
 TICK_W = [("tick", "w")]

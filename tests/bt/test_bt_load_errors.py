@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import pytest
-from bt_support import line_of, tree_xml
 
 from staxbt.bt.loader import TreeLoadError, check_tree, load_tree
+
+from bt_support import line_of, tree_xml
 
 TEXT = "<string>"
 

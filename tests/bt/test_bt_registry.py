@@ -6,7 +6,6 @@ import xml.etree.ElementTree as ET
 
 import py_trees
 import pytest
-from bt_support import MakeBelief, RankActions, Read, Scripted, tree_xml
 from py_trees.common import Status
 
 from staxbt.bt import controls
@@ -20,6 +19,8 @@ from staxbt.bt.ports import (
     output_port,
 )
 from staxbt.bt.registry import NodeRegistry, builtin_registry, node_table_markdown, tree_nodes_model
+
+from bt_support import MakeBelief, RankActions, Read, Scripted, tree_xml
 
 
 def model_entries(text: str) -> dict[str, ET.Element]:

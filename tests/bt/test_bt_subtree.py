@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import pytest
-from bt_support import S, line_of, tree_xml
 from py_trees.blackboard import Blackboard
 
 from staxbt.bt.decorators import SubTree
 from staxbt.bt.loader import load_tree
 from staxbt.bt.ports import PortError
+
+from bt_support import S, line_of, tree_xml
 
 WRITER_TREE = """<BehaviorTree ID="Writer">
   <Write value="inner" out="{x}"/>

@@ -1,0 +1,333 @@
+"""The Fetch arm's kinematics: forward and inverse kinematics of the bluction tool.
+
+:class:`FetchArm` loads ``assets/fetch/fetch_arm.urdf`` into a SAPIEN scene (PhysX on the CPU)
+and uses SAPIEN's Pinocchio model of it for forward kinematics and body Jacobians. The inverse
+kinematics is staxbt's own: damped least squares on the tool centre point's 6-D pose error,
+with the joints kept inside their limits (SAPIEN's built-in CLIK ignores them), warm-started
+from a seed, and checked by forward kinematics before it is returned.
+
+The torso is not an IK joint: it is set once per trial by the :class:`BasePlacement` (Fetch's
+torso moves at 0.1 m/s and its planning group usually leaves it out), so the arm has exactly
+seven joints and one redundant degree of freedom, and the base and torso are fixed obstacles
+that are checked against the shelf once.
+
+Frames and units: every pose is a 4x4 homogeneous matrix in the **shelf frame** (metres);
+joint vectors are the seven arm joints in :data:`ARM_JOINTS` order (radians).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+
+from staxbt.config import DEFAULT, Config
+from staxbt.motion.collision import LinkGeometry, PrimitiveBuilder, ShelfCollider, shelf_boxes
+from staxbt.motion.tool import working_pose
+
+with warnings.catch_warnings():
+    # Rendering is never used here; SAPIEN warns at import when it finds no Vulkan driver.
+    warnings.filterwarnings("ignore", message="Failed to find system libvulkan")
+    import sapien
+
+ASSETS = Path(__file__).resolve().parents[2] / "assets" / "fetch"
+URDF_PATH = ASSETS / "fetch_arm.urdf"
+LIMITS_PATH = ASSETS / "joint_limits.toml"
+
+TORSO_JOINT = "torso_lift_joint"
+ARM_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "upperarm_roll_joint",
+              "elbow_flex_joint", "forearm_roll_joint", "wrist_flex_joint", "wrist_roll_joint")
+TCP_LINK = "tcp"
+BODY_LINKS = ("base_link", "torso_lift_link")  # fixed during a trial
+ARM_LINKS = ("shoulder_pan_link", "shoulder_lift_link", "upperarm_roll_link", "elbow_flex_link",
+             "forearm_roll_link", "wrist_flex_link", "wrist_roll_link", "gripper_link",
+             "bluction_link")
+
+# Home: the arm folded in front of the robot, the tool level and pointing at the shelf with the
+# TCP at HOME_TCP: 0.15 m in front of the opening and low, where the arm still has room, so
+# that every path's entry pose is a short move away (see assets/fetch/README.md). HOME_Q is
+# that configuration for the default placement, and the seed that finds it for another one.
+# TODO(config): move to MotionConfig
+HOME_TCP = (0.0, 0.40, 0.10)  # m, shelf frame
+HOME_Q = np.array([1.365, 1.022, 0.224, 2.025, -1.49, 1.977, -1.661])
+
+# Reflects a configuration through the arm's vertical mid-plane (pan and the rolls change sign).
+_MIRROR = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+
+# TODO(config): move to MotionConfig
+IK_SEEDS = 16  # fixed seeds spread over the joint ranges, for poses far from any known state
+IK_POSITION_TOLERANCE = 1e-3  # m: an IK result farther than this from the pose is refused
+IK_ANGLE_TOLERANCE = math.radians(0.5)  # rad: the same for orientation
+IK_MAX_ITERATIONS = 200
+_IK_CONVERGED_POSITION = 1e-5  # m: the solver stops here, well inside the tolerance
+_IK_CONVERGED_ANGLE = 1e-4  # rad
+_IK_DAMPING = 1e-2
+_IK_STALL_ITERATIONS = 5  # iterations without a 1 % fall in the error before giving up
+_IK_ANGLE_WEIGHT = 0.1  # m per rad, to add angle errors to position errors
+_DAMPING_MATRIX = _IK_DAMPING**2 * np.eye(6)
+_IK_MAX_STEP = 0.25  # rad per iteration: keeps far-from-solution steps from overshooting
+
+
+# TODO(config): move to MotionConfig (or SimConfig): the placement study's choice for a shelf
+# floor 0.70 m above the ground (assets/fetch/README.md).
+@dataclass(frozen=True)
+class BasePlacement:
+    """Where the Fetch stands: base centre (x, y) on the ground in the shelf frame, heading
+    ``yaw`` about +z (rad; -pi/2 faces the opening, base +x = shelf -y), torso height (m)."""
+
+    x: float = 0.0
+    y: float = 0.90
+    yaw: float = -math.pi / 2
+    torso: float = 0.386
+
+    def base_pose(self, elevation: float) -> np.ndarray:
+        """base_link in the shelf frame; the ground is ``elevation`` below the shelf floor."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        pose = np.eye(4)
+        pose[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        pose[:3, 3] = (self.x, self.y, -elevation)
+        return pose
+
+
+DEFAULT_PLACEMENT = BasePlacement()
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits of the seven arm joints, in :data:`ARM_JOINTS` order (rad, rad/s...)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+
+
+class FetchArm:
+    """The Fetch arm with the bluction tool, placed in front of the shelf.
+
+    The articulation is added to ``scene`` (a new CPU PhysX scene if None) with its root at
+    the base pose in the shelf frame; the kinematics below never depend on that root pose, so
+    a world with another frame may move it.
+    """
+
+    def __init__(self, config: Config = DEFAULT, placement: BasePlacement = DEFAULT_PLACEMENT,
+                 *, scene: sapien.Scene | None = None, urdf_path: Path = URDF_PATH,
+                 limits_path: Path = LIMITS_PATH) -> None:
+        self.config = config
+        self.placement = placement
+        self.scene = scene if scene is not None else sapien.Scene([sapien.physx.PhysxCpuSystem()])
+        loader = self.scene.create_urdf_loader()
+        loader.fix_root_link = True
+        self.articulation = loader.load(str(urdf_path))
+        self.base_pose = placement.base_pose(config.sim.shelf_elevation)
+        self.articulation.set_root_pose(sapien.Pose(self.base_pose.astype(np.float32)))
+        self._base_inv = np.linalg.inv(self.base_pose)
+        self._model = self.articulation.create_pinocchio_model()
+
+        joints = self.articulation.get_active_joints()
+        names = [j.name for j in joints]
+        if names[0] != TORSO_JOINT or tuple(names[1:]) != ARM_JOINTS:
+            raise ValueError(f"{urdf_path}: unexpected joints {names}")
+        links = [link.name for link in self.articulation.get_links()]
+        self._link_index = {name: i for i, name in enumerate(links)}
+        self._tcp = self._link_index[TCP_LINK]
+        self.limits = _joint_limits(joints, urdf_path, limits_path)
+        self._arm_links = [self._link_index[n] for n in ARM_LINKS]
+        boxes = shelf_boxes(config.shelf, config.sim.shelf_elevation)
+        self.collider = ShelfCollider([self._geometry(n) for n in ARM_LINKS], boxes)
+        self._body_collider = ShelfCollider([self._geometry(n) for n in BODY_LINKS], boxes)
+        self.home = self._find_home()
+
+    def _find_home(self) -> np.ndarray:
+        """The home configuration for this placement (HOME_Q if IK cannot place HOME_TCP)."""
+        self.home = HOME_Q.copy()
+        q = self.ik(working_pose(HOME_TCP), HOME_Q)
+        if q is None or self.shelf_contact(q) is not None:
+            return HOME_Q.copy()
+        return q
+
+    # --- joints -------------------------------------------------------------------------
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return ARM_JOINTS
+
+    def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
+        """Whether joint positions ``q`` (..., 7) lie inside the position limits."""
+        q = np.asarray(q)
+        return bool(np.all(q >= self.limits.lower - tol) and np.all(q <= self.limits.upper + tol))
+
+    def seeds(self, first: np.ndarray | None = None) -> list[np.ndarray]:
+        """IK seeds for a pose far from any known state: ``first`` (if given), home, home
+        mirrored left-right, then IK_SEEDS fixed configurations spread over the joint ranges
+        (the same every call, so plans are reproducible). The arm's solutions in front of the
+        shelf fall into several branches; these seeds reach into each."""
+        rng = np.random.default_rng(0)
+        lo, hi = self.limits.lower, self.limits.upper
+        middle, half = (lo + hi) / 2, (hi - lo) / 2
+        seeds = [] if first is None else [np.asarray(first, dtype=float)]
+        seeds += [self.home, self.home * _MIRROR]
+        seeds += [middle + 0.8 * half * rng.uniform(-1, 1, len(lo)) for _ in range(IK_SEEDS)]
+        return seeds
+
+    def _full(self, q: np.ndarray) -> np.ndarray:
+        return np.concatenate(([self.placement.torso], q))
+
+    # --- forward kinematics --------------------------------------------------------------
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """TCP pose in the shelf frame for arm joints ``q`` (rad)."""
+        self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
+        return self.base_pose @ self._link_matrix(self._tcp)
+
+    def link_poses(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Every link's pose in the shelf frame, by link name."""
+        self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
+        return {name: self.base_pose @ self._link_matrix(i) for name, i in self._link_index.items()}
+
+    def shelf_contact(self, q: np.ndarray) -> tuple[str, str] | None:
+        """(arm link, shelf part) of a contact between the moving arm and the shelf, or None."""
+        self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
+        poses = np.array([self._link_matrix(i) for i in self._arm_links])
+        return self.collider.first_hit(self.base_pose @ poses)
+
+    def body_contact(self) -> tuple[str, str] | None:
+        """(base or torso link, shelf part) if the fixed robot body touches the shelf."""
+        self._model.compute_forward_kinematics(self._full(self.home))
+        poses = np.array([self._link_matrix(self._link_index[n]) for n in BODY_LINKS])
+        return self._body_collider.first_hit(self.base_pose @ poses)
+
+    def _link_matrix(self, index: int) -> np.ndarray:
+        """Pose of a link in the base frame, after compute_forward_kinematics."""
+        return self._model.get_link_pose(index).to_transformation_matrix().astype(float)
+
+    # --- inverse kinematics --------------------------------------------------------------
+
+    def ik(self, pose: np.ndarray, seed_q: np.ndarray,
+           max_iterations: int = IK_MAX_ITERATIONS) -> np.ndarray | None:
+        """Arm joints that put the TCP at ``pose`` (shelf frame), found from ``seed_q``.
+
+        Returns None when no solution within the joint limits is found within
+        :data:`IK_POSITION_TOLERANCE` and :data:`IK_ANGLE_TOLERANCE` of the pose.
+        """
+        target = self._base_inv @ np.asarray(pose, dtype=float)
+        lo, hi = self.limits.lower, self.limits.upper
+        q = np.clip(np.asarray(seed_q, dtype=float), lo, hi)
+        best, stalled = math.inf, 0
+        for _ in range(max_iterations):
+            error = self._pose_error(q, target)
+            position_error, angle_error = np.linalg.norm(error[:3]), np.linalg.norm(error[3:])
+            if position_error < _IK_CONVERGED_POSITION and angle_error < _IK_CONVERGED_ANGLE:
+                break
+            # Stop when the error no longer falls (a limit or a singularity holds it up).
+            size = position_error + _IK_ANGLE_WEIGHT * angle_error
+            stalled = stalled + 1 if size > 0.99 * best else 0
+            best = min(best, size)
+            if stalled >= _IK_STALL_ITERATIONS:
+                break
+            jacobian = self._model.compute_single_link_local_jacobian(self._full(q), self._tcp)
+            q = _bounded_step(q, jacobian[:, 1:], error, lo, hi)
+        return q if self._verified(q, target) else None
+
+    def _pose_error(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Body-frame 6-D error [position; rotation vector] from the TCP to ``target``."""
+        self._model.compute_forward_kinematics(self._full(q))
+        current = self._link_matrix(self._tcp)
+        rot = current[:3, :3]
+        position = rot.T @ (target[:3, 3] - current[:3, 3])
+        return np.concatenate((position, rotation_vector(rot.T @ target[:3, :3])))
+
+    def _verified(self, q: np.ndarray, target: np.ndarray) -> bool:
+        if not self.within_limits(q):
+            return False
+        error = self._pose_error(q, target)
+        return bool(np.linalg.norm(error[:3]) < IK_POSITION_TOLERANCE
+                    and np.linalg.norm(error[3:]) < IK_ANGLE_TOLERANCE)
+
+    # --- collision geometry ---------------------------------------------------------------
+
+    def _geometry(self, link_name: str) -> LinkGeometry:
+        link = self.articulation.get_links()[self._link_index[link_name]]
+        builder = PrimitiveBuilder(link_name)
+        for shape in link.get_collision_shapes():
+            local = shape.local_pose.to_transformation_matrix().astype(float)
+            if isinstance(shape, sapien.physx.PhysxCollisionShapeSphere):
+                builder.sphere(local, shape.radius)
+            elif isinstance(shape, sapien.physx.PhysxCollisionShapeBox):
+                builder.box(local, shape.half_size)
+            elif isinstance(shape, sapien.physx.PhysxCollisionShapeCylinder):
+                builder.cylinder(local, shape.radius, shape.half_length, axis=0)  # PhysX: along x
+            else:
+                raise ValueError(f"{link_name}: unsupported collision shape {type(shape).__name__}")
+        return builder.build()
+
+
+def _bounded_step(q: np.ndarray, jacobian: np.ndarray, error: np.ndarray, lo: np.ndarray,
+                  hi: np.ndarray) -> np.ndarray:
+    """One damped-least-squares step towards ``error``; a joint that would leave its range stops
+    at the limit and the others take up what it leaves undone (up to three rounds)."""
+    free = np.ones(len(q), dtype=bool)
+    step = np.zeros(len(q))
+    remaining = error
+    for _ in range(3):
+        j = jacobian[:, free]
+        dq_free = j.T @ np.linalg.solve(j @ j.T + _DAMPING_MATRIX, remaining)
+        largest = np.max(np.abs(dq_free), initial=0.0)
+        if largest > _IK_MAX_STEP:
+            dq_free *= _IK_MAX_STEP / largest
+        trial = step.copy()
+        trial[free] = dq_free
+        new = q + trial
+        over = free & ((new < lo) | (new > hi))
+        if not over.any():
+            return new
+        # Pin the offending joints at their limits and re-solve for what they leave undone.
+        step[over] = np.clip(new[over], lo[over], hi[over]) - q[over]
+        free &= ~over
+        remaining = error - jacobian[:, ~free] @ step[~free]
+        if not free.any():
+            break
+    return np.clip(q + step, lo, hi)
+
+
+def rotation_vector(rot: np.ndarray) -> np.ndarray:
+    """Axis times angle (rad) of a rotation matrix (the SO(3) logarithm)."""
+    cos = np.clip((np.trace(rot) - 1.0) / 2.0, -1.0, 1.0)
+    angle = math.acos(cos)
+    skew = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]]) / 2
+    if angle < 1e-6:
+        return skew
+    if math.pi - angle > 1e-4:
+        return skew * (angle / math.sin(angle))
+    # Near a half turn the skew part vanishes: take the axis from the symmetric part.
+    axis = np.sqrt(np.maximum((np.diag(rot) + 1.0) / 2.0, 0.0))
+    k = int(np.argmax(axis))
+    axis = (rot[:, k] + np.eye(3)[:, k]) / (2 * axis[k])
+    return angle * axis / np.linalg.norm(axis)
+
+
+def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) between two rotation matrices."""
+    return float(np.linalg.norm(rotation_vector(a.T @ b)))
+
+
+def _joint_limits(joints: list, urdf_path: Path, limits_path: Path) -> JointLimits:
+    """Position limits and hardware velocities from the URDF, planning limits from the TOML."""
+    table = tomllib.loads(limits_path.read_text())
+    # SAPIEN does not keep the URDF's velocity limits, so they are read from the file itself.
+    urdf = ElementTree.parse(urdf_path).getroot()
+    hardware = {j.get("name"): float(j.find("limit").get("velocity"))
+                for j in urdf.iter("joint") if j.find("limit") is not None}
+    arm = [j for j in joints if j.name in ARM_JOINTS]
+    lower = np.array([j.get_limits()[0][0] for j in arm], dtype=float)
+    upper = np.array([j.get_limits()[0][1] for j in arm], dtype=float)
+    velocity = np.array([min(hardware[j.name], table[j.name]["max_velocity"]) for j in arm])
+    acceleration = np.array([table[j.name]["max_acceleration"] for j in arm], dtype=float)
+    jerk = np.array([table[j.name]["max_jerk"] for j in arm], dtype=float)
+    return JointLimits(lower, upper, velocity, acceleration, jerk)
