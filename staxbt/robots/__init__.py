@@ -1,0 +1,32 @@
+"""Robots: the interface, ``foss`` (first-order), ``sim`` (SAPIEN) and ``fetch`` (hardware)."""
+
+from __future__ import annotations
+
+from staxbt.config import Config
+from staxbt.world.scene import Scene
+
+ROBOTS = ("sim", "foss", "fetch")
+
+
+class RobotUnavailableError(RuntimeError):
+    """The robot cannot be used on this machine; the message says why and what to do."""
+
+
+def make_robot(name: str, config: Config, scene: Scene):
+    """A robot by name, facing ``scene`` (simulated robots build it; fetch faces the real one)."""
+    if name == "foss":
+        from staxbt.robots.foss import FossRobot
+
+        return FossRobot(config, scene)
+    if name == "sim":
+        try:
+            from staxbt.robots.sim import SimRobot
+        except ImportError as exc:
+            raise RobotUnavailableError(f"robot 'sim' is not available: {exc}; install SAPIEN "
+                                   "(pip install sapien==3.0.3) or use --robot foss") from None
+        return SimRobot(config, scene)
+    if name == "fetch":
+        raise RobotUnavailableError("robot 'fetch' needs the real Fetch: its ROS bridge and the "
+                               "suction valve's CAN bus, neither of which this machine has; "
+                               "use --robot sim or --robot foss")
+    raise RobotUnavailableError(f"unknown robot {name!r}; choose one of {', '.join(ROBOTS)}")

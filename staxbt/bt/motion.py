@@ -1,0 +1,126 @@
+"""Motion nodes: plan an action, execute it, reset the arm.
+
+* **PlanMotion** turns the action into the robot's motion; a kinematic failure fails the node
+  and says which segment in ``error`` (the tree, not the node, decides the recovery).
+* **ExecuteMotion** starts the motion in ``initialise()`` and reports RUNNING while the robot
+  moves, one robot step per tick; it ends with the robot's outcome.
+* **ResetArm** sends the arm home (RUNNING until it is there).
+* **IsKinematicFailure** is a condition on ``error``, for the recovery branch.
+
+    <PlanMotion action="{action}" motion="{motion}" error="{error}"/>
+    <ExecuteMotion motion="{motion}" outcome="{outcome}" error="{error}"/>
+"""
+
+from __future__ import annotations
+
+from py_trees.common import Status
+
+from staxbt.bt.context import TrialContext
+from staxbt.bt.perception import read_optional
+from staxbt.bt.ports import NodeKind, PortBehaviour, input_port, output_port
+from staxbt.robots.base import Outcome
+
+KINEMATIC = "kinematic_failure"
+
+
+class PlanMotion(PortBehaviour):
+    """Plan the action into a motion; FAILURE with ``error`` on a kinematic failure."""
+
+    KIND = NodeKind.ACTION
+    DESCRIPTION = "Plan the action's motion; FAILURE (error says why) when the arm cannot."
+    PORTS = (input_port("action", "Action", description="the action to plan"),
+             output_port("motion", "Motion", description="the planned motion"),
+             output_port("error", "str", description="why planning failed, else empty"))
+
+    def __init__(self, name: str, context: TrialContext) -> None:
+        super().__init__(name)
+        self.context = context
+
+    def update(self) -> Status:
+        action = read_optional(self, "action")
+        if action is None:
+            self.set_output("error", "no action to plan")
+            self.feedback_message = "no action to plan"
+            return Status.FAILURE
+        planned = self.context.robot.plan(action)
+        if isinstance(planned, Outcome):
+            self.set_output("error", f"{planned.status}: {planned.reason}")
+            self.feedback_message = f"{planned.status} in segment {planned.segment}: " \
+                                    f"{planned.reason}"
+            return Status.FAILURE
+        self.set_output("motion", planned)
+        self.context.notify("motion", planned)
+        self.set_output("error", "")
+        self.feedback_message = f"planned {action.describe()} ({planned.duration:.1f} s)"
+        return Status.SUCCESS
+
+
+class ExecuteMotion(PortBehaviour):
+    """Execute the motion, RUNNING while the robot moves; ends with its outcome."""
+
+    KIND = NodeKind.ACTION
+    DESCRIPTION = "Execute the motion (RUNNING while the robot moves); FAILURE if not executed."
+    PORTS = (input_port("motion", "Motion", description="the planned motion"),
+             output_port("outcome", "Outcome", description="what happened"),
+             output_port("error", "str", description="why it failed, else empty"))
+
+    def __init__(self, name: str, context: TrialContext) -> None:
+        super().__init__(name)
+        self.context = context
+        self._running = False
+
+    def initialise(self) -> None:
+        self.context.robot.start(self.get_input("motion"))
+        self._running = True
+
+    def update(self) -> Status:
+        outcome = self.context.robot.step()
+        if outcome is None:
+            self.feedback_message = "moving"
+            return Status.RUNNING
+        self._running = False
+        self.set_output("outcome", outcome)
+        self.set_output("error", "" if outcome.executed else f"{outcome.status}: "
+                        f"{outcome.reason}")
+        self.feedback_message = f"{outcome.status}" + (f": {outcome.reason}" if outcome.reason
+                                                       else "")
+        return Status.SUCCESS if outcome.executed else Status.FAILURE
+
+    def terminate(self, new_status: Status) -> None:
+        if self._running and new_status == Status.INVALID:
+            # Pre-empted mid-motion: let the robot finish the motion it started (a physical
+            # arm cannot stop mid-carry), so the next motion starts from rest.
+            while self.context.robot.step() is None:
+                pass
+            self._running = False
+
+
+class ResetArm(PortBehaviour):
+    """Send the arm to its home pose."""
+
+    KIND = NodeKind.ACTION
+    DESCRIPTION = "Move the arm home (the recovery after a kinematic failure)."
+    PORTS = ()
+
+    def __init__(self, name: str, context: TrialContext) -> None:
+        super().__init__(name)
+        self.context = context
+
+    def update(self) -> Status:
+        outcome = self.context.robot.reset_arm()
+        self.feedback_message = f"arm home: {outcome.status}"
+        return Status.SUCCESS if outcome.status == "done" else Status.FAILURE
+
+
+class IsKinematicFailure(PortBehaviour):
+    """Condition: the last error was a kinematic failure."""
+
+    KIND = NodeKind.CONDITION
+    DESCRIPTION = "SUCCESS when the last error is a kinematic failure."
+    PORTS = (input_port("error", "str", default="", description="the last error"),)
+
+    def update(self) -> Status:
+        error = read_optional(self, "error") or ""
+        self.feedback_message = error or "no error"
+        return Status.SUCCESS if error.startswith(KINEMATIC) else Status.FAILURE
+

@@ -1,0 +1,85 @@
+"""Perception nodes: look at the shelf and judge what is seen.
+
+* **Perceive** observes through the robot and updates the belief (the occupancy history lives
+  in it, so the previous belief is read from the same port).
+* **TargetVisible** is a condition: the belief's target visibility reached a threshold.
+* **VerifyVisibility** does the same check as an action and writes the visibility out, for a
+  tree that wants the number (a log, a report).
+
+    <Perceive belief="{belief}"/>
+    <TargetVisible belief="{belief}" threshold="0.8"/>
+"""
+
+from __future__ import annotations
+
+import time
+
+from py_trees.common import Status
+
+from staxbt.bt.context import TrialContext
+from staxbt.bt.ports import NodeKind, PortBehaviour, PortError, inout_port, input_port, output_port
+from staxbt.perception.belief import perceive
+
+
+def read_optional(node: PortBehaviour, port: str):
+    """An input port's value, or None when no node has written its key yet."""
+    try:
+        return node.get_input(port)
+    except PortError:
+        return None
+
+
+class Perceive(PortBehaviour):
+    """Observe the shelf and update the belief (estimates, visibility, occupancy, history)."""
+
+    KIND = NodeKind.ACTION
+    DESCRIPTION = "Observe through the robot's camera and update the belief."
+    PORTS = (inout_port("belief", "Belief", description="the belief, updated in place"),)
+
+    def __init__(self, name: str, context: TrialContext) -> None:
+        super().__init__(name)
+        self.context = context
+
+    def update(self) -> Status:
+        start = time.perf_counter()
+        previous = read_optional(self, "belief")
+        belief = perceive(self.context.robot.observe(), self.context.config, previous)
+        self.set_output("belief", belief)
+        self.context.notify("belief", belief)
+        self.feedback_message = (f"visibility {belief.visibility:.2f}, "
+                                 f"{len(belief.objects)} objects seen "
+                                 f"({1000 * (time.perf_counter() - start):.0f} ms)")
+        return Status.SUCCESS
+
+
+class TargetVisible(PortBehaviour):
+    """Condition: the target's visibility in the belief is at least ``threshold``."""
+
+    KIND = NodeKind.CONDITION
+    DESCRIPTION = "SUCCESS when the belief's target visibility reaches the threshold."
+    PORTS = (input_port("belief", "Belief", description="the current belief"),
+             input_port("threshold", "float", default=0.8, minimum=0.0,
+                        description="visibility V that counts as revealed"))
+
+    def update(self) -> Status:
+        belief = read_optional(self, "belief")
+        v = belief.visibility if belief is not None else 0.0
+        threshold = self.get_input("threshold")
+        self.feedback_message = f"visibility {v:.2f} {'>=' if v >= threshold else '<'} " \
+                                f"{threshold:.2f}"
+        return Status.SUCCESS if v >= threshold else Status.FAILURE
+
+
+class VerifyVisibility(TargetVisible):
+    """Write the belief's target visibility out; SUCCESS when it reaches ``threshold``."""
+
+    KIND = NodeKind.ACTION
+    DESCRIPTION = "Report the target visibility; SUCCESS when it reaches the threshold."
+    PORTS = (*TargetVisible.PORTS,
+             output_port("visibility", "float", description="the target visibility, 0-1"))
+
+    def update(self) -> Status:
+        status = super().update()
+        belief = read_optional(self, "belief")
+        self.set_output("visibility", belief.visibility if belief is not None else 0.0)
+        return status

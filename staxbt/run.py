@@ -1,0 +1,99 @@
+"""``python -m staxbt.run``: one mechanical-search trial, run by a behaviour tree.
+
+    python -m staxbt.run                                  # a generated 10-object shelf
+    python -m staxbt.run --robot foss --objects 16 --seed 3 --policy mctsss:k=2,m=500
+    python -m staxbt.run --scene scenes.jsonl --index 4 --record trial.mcap
+    python -m staxbt.run --tree trees/stax_ray_mctsss.xml
+
+Prints one line per executed step (action, outcome, visibility, time) and a verdict. Exit
+status: 0 when the target was revealed, 1 when the trial failed, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from staxbt.bt.loader import TreeLoadError
+from staxbt.bt.trial import DEFAULT_TREE, StepReport, run_tree_trial
+from staxbt.cli import CliError, add_config_argument, load_config, register_bad_input, run_cli
+from staxbt.config import Config
+from staxbt.policies.base import PolicyError, parse_spec
+from staxbt.robots import ROBOTS, RobotUnavailableError, make_robot
+from staxbt.scene import visibility_for
+from staxbt.world.generate import GenerationError, generate_scene, scene_seed
+from staxbt.world.scene import Scene, load_scene
+
+register_bad_input(TreeLoadError, PolicyError, RobotUnavailableError, GenerationError)
+DEFAULT_ROBOT = "foss"
+EXIT_FAILED = 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m staxbt.run", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_config_argument(parser)
+    parser.add_argument("--robot", choices=ROBOTS, default=DEFAULT_ROBOT,
+                        help=f"which robot (default {DEFAULT_ROBOT})")
+    parser.add_argument("--tree", type=Path, default=DEFAULT_TREE,
+                        help="behaviour tree XML (BehaviorTree.CPP v4)")
+    parser.add_argument("--policy", help="override every SelectAction's policy, e.g. darss")
+    parser.add_argument("--objects", type=int, default=10, help="objects of a generated shelf")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the generated shelf")
+    parser.add_argument("--scene", type=Path, help="read the shelf from a scene file instead")
+    parser.add_argument("--index", type=int, default=0, help="scene index in --scene")
+    parser.add_argument("--max-steps", type=int, help="the horizon (default 2N; 20 on fetch)")
+    parser.add_argument("--record", type=Path, help="write the trial to this MCAP file")
+    parser.add_argument("--quiet", action="store_true", help="print only the verdict")
+    return parser
+
+
+def _scene(args: argparse.Namespace, config: Config) -> Scene:
+    if args.scene is not None:
+        return load_scene(args.scene, args.index, config.shelf)
+    if not 1 <= args.objects <= 60:
+        raise CliError(f"--objects must lie in 1..60, got {args.objects}")
+    return generate_scene(args.objects, scene_seed(args.objects, args.seed, 0), config,
+                          visibility_for(config))
+
+
+def _print_step(report: StepReport) -> None:
+    print(f"step {report.step:2d}: {report.action:58s} -> {report.outcome:10s} "
+          f"visibility {report.visibility:.2f}  ({1000 * report.decision_s:.0f} ms decision, "
+          f"{report.wall_s:.2f} s)", flush=True)
+
+
+def _main(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    if args.policy:
+        parse_spec(args.policy)  # a bad name fails here, before anything runs
+    if args.max_steps is not None and args.max_steps < 1:
+        raise CliError(f"--max-steps must be at least 1, got {args.max_steps}")
+    scene = _scene(args, config)
+    robot = make_robot(args.robot, config, scene)
+    horizon = args.max_steps or (config.episode.hardware_horizon if args.robot == "fetch"
+                                 else config.horizon(scene.n_objects))
+    if not args.quiet:
+        print(f"{args.robot}: {scene.n_objects} objects (scene seed {scene.seed}), tree "
+              f"{args.tree}, horizon {horizon}")
+    result = run_tree_trial(robot, config, scene, args.tree, horizon=horizon,
+                            seed=scene.seed or 0, policy=args.policy, record=args.record,
+                            on_step=None if args.quiet else _print_step,
+                            meta={"scene_index": args.index, "objects": args.objects,
+                                  "scene_file": str(args.scene) if args.scene else None})
+    verdict = "SUCCESS: the target is revealed" if result.success else \
+        f"FAILURE: {result.failure}"
+    print(f"{verdict} after {result.steps} step(s), {result.ticks} ticks, {result.wall_s:.1f} s"
+          + (f"; recorded to {args.record}" if args.record else ""))
+    return 0 if result.success else EXIT_FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return run_cli(lambda: _main(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
