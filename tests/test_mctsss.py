@@ -39,11 +39,12 @@ def test_outcome_probabilities_match_hand_computation():
     taller[0] = 10.0  # total 10
     prefixes = {1.0: prefix_sums(target), 2.0: prefix_sums(tall), 4.0: prefix_sums(taller)}
     p1, p2, p3 = outcome_probabilities(prefixes, (3, 5), 1.0)
-    # p1 = (2 + 3 + 4) / 10; p2 = 1 - (9 + 10 + 0) / (10 + 20 + 10)
+    # p1 = (2 + 3 + 4) / 10 = 0.9; p2 = 1 - (9 + 10 + 0) / (10 + 20 + 10) = 0.525, more than
+    # the 1 - p1 = 0.1 left: clipped there, so that p3 = 1 - p1 - p2 is never negative.
     assert p1 == pytest.approx(0.9)
-    assert p2 == pytest.approx(1 - 19 / 40)
+    assert p2 == pytest.approx(0.1)
     assert p1 + p2 + p3 == pytest.approx(1.0)
-    assert p3 == 0.0  # p2 is clipped so that p3 is never negative
+    assert p3 == pytest.approx(0.0)
     q1, q2, q3 = outcome_probabilities(prefixes, (6, 7), 1.0)
     assert (q1, q2, q3) == pytest.approx((0.0, 1 - 10 / 40, 10 / 40))
     assert outcome_probabilities(prefixes, None, 1.0) == (0.0, 1.0, 0.0)

@@ -66,9 +66,10 @@ def test_darss_scores_by_support_reduction():
     belief = perceive(observe(state), DEFAULT)
     actions = generate_actions(scene_from_belief(belief), DEFAULT, CAMERA)
     scores = support_reduction(belief, actions)
-    ranked = _rank("darss", state)
-    assert [a.key for a in ranked] == [actions[i].key for i in
-                                       sorted(range(len(actions)), key=lambda i: -scores[i])]
+    by_key = {a.key: s for a, s in zip(actions, scores, strict=True)}
+    ranked = [by_key[a.key] for a in _rank("darss", state)]
+    assert sorted(ranked, reverse=True) == ranked  # best first, whatever the tie order
+    assert len(ranked) == len(actions)
     assert max(scores) > 0 and min(scores) <= 0  # negative scores are allowed
 
 

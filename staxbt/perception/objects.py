@@ -336,22 +336,23 @@ def _back_from_side(s: _Segment, on_top: np.ndarray, x_lo: float, x_hi: float, y
     return best
 
 
-def _row_extreme(s: _Segment, low: bool) -> np.ndarray:
-    """The first (low) or last pixel of each row of the segment."""
-    pick = np.zeros(len(s.rows), bool)
-    order = np.lexsort((s.cols if low else -s.cols, s.rows))
-    first = np.r_[True, np.diff(s.rows[order]) != 0]
+def _extreme(group: np.ndarray, along: np.ndarray, low: bool) -> np.ndarray:
+    """For each value of ``group``, the pixel with the lowest (or highest) ``along``."""
+    pick = np.zeros(len(group), bool)
+    order = np.lexsort((along if low else -along, group))
+    first = np.r_[True, np.diff(group[order]) != 0]
     pick[order[first]] = True
     return pick
+
+
+def _row_extreme(s: _Segment, low: bool) -> np.ndarray:
+    """The first (low) or last pixel of each row of the segment."""
+    return _extreme(s.rows, s.cols, low)
 
 
 def _col_extreme(s: _Segment, low: bool) -> np.ndarray:
     """The top (low) or bottom pixel of each column of the segment."""
-    pick = np.zeros(len(s.rows), bool)
-    order = np.lexsort((s.rows if low else -s.rows, s.cols))
-    first = np.r_[True, np.diff(s.cols[order]) != 0]
-    pick[order[first]] = True
-    return pick
+    return _extreme(s.cols, s.rows, low)
 
 
 def _classify(xy: np.ndarray, config: Config) -> tuple[str, tuple[float, float, float]]:

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol
 
+import numpy as np
+
 from staxbt.config import Config
 from staxbt.perception.belief import Belief
 from staxbt.render.camera import Camera
@@ -46,6 +48,18 @@ class PolicyBase:
 
     def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None:
         """Start an episode; ``truth`` gives the true state to the policies allowed to read it."""
+        self._ties = np.random.default_rng([seed, 7])
+
+    def ties(self) -> np.random.Generator:
+        """The episode's generator for breaking equal scores (seeded by :meth:`reset`).
+
+        Exact distributions tie exactly (often at zero, when no action touches the target's
+        support), where a learned one never does; a fixed tie order would repeat the same
+        useless move forever.
+        """
+        if not hasattr(self, "_ties"):
+            self._ties = np.random.default_rng([0, 7])
+        return self._ties
 
     def preprocess(self, state: ShelfState) -> ShelfState:
         """Change the shelf before the episode (only DAR (destacked) does)."""

@@ -28,7 +28,7 @@ class Baseline(PolicyBase):
 
     def rank(self, belief: Belief) -> list[Action]:
         actions = generate_actions(scene_from_belief(belief), self.config, self.camera)
-        return rank_by(actions, self.scores(belief, actions))
+        return rank_by(actions, self.scores(belief, actions), self.ties())
 
     def scores(self, belief: Belief, actions: list[Action]) -> np.ndarray:
         seg = belief.observation.segmentation

@@ -5,7 +5,7 @@ The support of object i is sigma_t(i) = sum of P'_t over the columns [l_i, r_i] 
 an action's score is the reduction sigma_t(i) - sigma_{t+1}(i), with sigma_{t+1} over the
 columns of the object's predicted mask after the action. Scores may be negative (moving an
 object into the distribution). Actions are ranked by decreasing score; ties keep the
-generator's order (pushes, then suction moves, object by object).
+episode's seeded random order (see PolicyBase.ties).
 """
 
 from __future__ import annotations
@@ -37,9 +37,15 @@ def support_reduction(belief: Belief, actions: list[Action]) -> np.ndarray:
     return np.array([now[a.object_id] - column_support(prefix, a.columns) for a in actions])
 
 
-def rank_by(actions: list[Action], scores: np.ndarray) -> list[Action]:
-    """Best first; a stable sort keeps the generator's order among equal scores."""
-    order = np.argsort(-scores, kind="stable")
+def rank_by(actions: list[Action], scores: np.ndarray,
+            rng: np.random.Generator | None = None) -> list[Action]:
+    """Best first. Among equal positive scores a push (one motion) comes before a suction move
+    (four); otherwise equal scores keep the generator's order, or a random one from ``rng``
+    (a tie at zero, no action reducing anything, is then not broken the same way every step).
+    """
+    tie = rng.permutation(len(scores)) if rng is not None else np.arange(len(scores))
+    suction = np.array([a.is_suction for a in actions], bool) & (scores > 1e-9)
+    order = np.lexsort((tie, suction, -np.round(scores, 9)))
     return [actions[i] for i in order]
 
 
@@ -53,7 +59,7 @@ class Darss(PolicyBase):
     def rank(self, belief: Belief) -> list[Action]:
         actions = generate_actions(scene_from_belief(belief), self.config, self.camera,
                                    self.kinds)
-        return rank_by(actions, support_reduction(belief, actions))
+        return rank_by(actions, support_reduction(belief, actions), self.ties())
 
 
 @register

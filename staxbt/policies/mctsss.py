@@ -275,6 +275,7 @@ class Mctsss(PolicyBase):
     }
 
     def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None:
+        super().reset(truth, seed)
         self._seed, self._step = seed, 0
 
     def settings(self) -> SearchSettings:
@@ -290,4 +291,4 @@ class Mctsss(PolicyBase):
         self._step = getattr(self, "_step", 0) + 1
         scores = search_scores(root_node(belief, actions, self.camera, model), self.settings(),
                                rng)
-        return rank_by(actions, scores)
+        return rank_by(actions, scores, self.ties())
