@@ -121,7 +121,36 @@ class ControlNode(PortBehaviour, py_trees.composites.Composite):
         return tick_child(child)
 
 
-class Sequence(ControlNode):
+class _InOrder(ControlNode):
+    """Tick children in order until one returns ``STOP``; resume at a RUNNING child.
+
+    The shared body of :class:`Sequence` (stops on FAILURE) and :class:`Fallback` (stops on
+    SUCCESS): RUNNING keeps the index, so earlier children are not re-ticked.
+    """
+
+    STOP: ClassVar[Status] = FAILURE
+    STOPPED: ClassVar[str] = "failed"
+    ALL: ClassVar[str] = "succeeded"
+
+    def reset_state(self) -> None:
+        self._index = 0
+
+    def _run(self) -> RunGenerator:
+        while self._index < len(self.children):
+            child = self.children[self._index]
+            status = yield from self._tick(child)
+            if status == RUNNING:
+                self.feedback_message = describe(child, "is running")
+                return RUNNING
+            if status == self.STOP:
+                self.feedback_message = describe(child, self.STOPPED)
+                return self.STOP
+            self._index += 1
+        self.feedback_message = f"all {len(self.children)} children {self.ALL}"
+        return SUCCESS if self.STOP == FAILURE else FAILURE
+
+
+class Sequence(_InOrder):
     """Tick children in order while they succeed; resume at a RUNNING child on the next tick.
 
     BT.CPP ``SequenceNode``: a FAILURE resets the sequence (the next tick starts again at the
@@ -132,25 +161,8 @@ class Sequence(ControlNode):
 
     DESCRIPTION = "Tick children in order until one fails; resumes at the running child."
 
-    def reset_state(self) -> None:
-        self._index = 0
 
-    def _run(self) -> RunGenerator:
-        while self._index < len(self.children):
-            child = self.children[self._index]
-            status = yield from self._tick(child)
-            if status == RUNNING:
-                self.feedback_message = describe(child, "is running")
-                return RUNNING
-            if status == FAILURE:
-                self.feedback_message = describe(child, "failed")
-                return FAILURE
-            self._index += 1
-        self.feedback_message = f"all {len(self.children)} children succeeded"
-        return SUCCESS
-
-
-class Fallback(ControlNode):
+class Fallback(_InOrder):
     """Tick children in order until one succeeds; resume at a RUNNING child on the next tick.
 
     BT.CPP ``FallbackNode``, the mirror image of :class:`Sequence`.
@@ -159,23 +171,9 @@ class Fallback(ControlNode):
     """
 
     DESCRIPTION = "Tick children in order until one succeeds; resumes at the running child."
-
-    def reset_state(self) -> None:
-        self._index = 0
-
-    def _run(self) -> RunGenerator:
-        while self._index < len(self.children):
-            child = self.children[self._index]
-            status = yield from self._tick(child)
-            if status == RUNNING:
-                self.feedback_message = describe(child, "is running")
-                return RUNNING
-            if status == SUCCESS:
-                self.feedback_message = describe(child, "succeeded")
-                return SUCCESS
-            self._index += 1
-        self.feedback_message = f"all {len(self.children)} children failed"
-        return FAILURE
+    STOP = SUCCESS
+    STOPPED = "succeeded"
+    ALL = "failed"
 
 
 class ReactiveSequence(ControlNode):
