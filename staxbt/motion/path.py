@@ -6,14 +6,18 @@ positions. Every path starts and ends at an **entry pose** in front of the openi
 (``approach_distance`` outside it, at the height the tool works at), and the tool enters and
 leaves the shelf along ±y.
 
-A push (the blade beside the object's side face, at ``push_height`` above its bottom):
+A push (the blade beside the object's side face, at ``push_height`` above its bottom, its
+middle level with the middle of the face, but its tip never more than :data:`BACK_FACE_MARGIN`
+behind the object's back face: a blade longer than the object is deep would otherwise reach
+behind it and sweep along whatever stands there, which the first-order model never checks):
 
 - approach: from the entry pose to a standoff ``approach_distance`` in front of the insertion
   point;
 - insert: into the shelf, the blade's face :data:`PUSH_GAP` short of the side face;
 - push: along x by ``|dx|`` plus that gap, so the object ends ``dx`` from where it was;
-- retract: back out along +y to the entry pose, and :data:`PUSH_BACKOFF` away from the face so
-  the blade does not drag the object.
+- back off: :data:`PUSH_BACKOFF` away from the face, so the blade does not drag the object
+  along as it leaves;
+- retract: back out along +y to the entry pose.
 
 A suction action (rearrange, destack, stack; paper §3.2's four linear motions between a grasp
 and a release, the moves :func:`staxbt.world.first_order.suction_path` checks). The cup meets
@@ -26,8 +30,9 @@ object is carried out and in:
   ``pull_out_margin``; translate: by dx in x and to ``place_z``, outside the shelf; push in:
   along -y to the destination (dy); lower: until the top is ``dz`` from where it was (the
   estimate of where it meets its support);
-- vacuum off (a dwell); retract: back out along +y to the entry pose, rising
-  :data:`CONTACT_GAP` off the top face.
+- vacuum off (a dwell); rise: straight up :data:`CONTACT_GAP` off the top face, so the
+  cup does not drag the released object over as it leaves (in physics it would topple a tall
+  one); retract: back out along +y to the entry pose.
 """
 
 from __future__ import annotations
@@ -48,8 +53,9 @@ Point = tuple[float, float, float]
 # TODO(config): move to MotionConfig
 PUSH_MAX_HEIGHT = 0.04  # m: the blade pushes at min(h/2, this) above the object's bottom
 PUSH_GAP = 0.005  # m: the blade is inserted this far from the face it will push
-PUSH_BACKOFF = 0.005  # m: the retract moves the blade this far off the face
+PUSH_BACKOFF = 0.005  # m: the back off moves the blade this far off the face
 BACK_WALL_CLEARANCE = 0.005  # m: the tool's tip stays this far from the back wall
+BACK_FACE_MARGIN = 0.005  # m: a pushing blade's tip reaches at most this far behind the object
 # The cup travels this far above a top face before it touches it and after it leaves it: the
 # tool (5.5 cm from the cup's face to the top of the shaft) then stays as low as it can in the
 # corridor above the object that the first-order model keeps free (ActionConfig.tool_clearance).
@@ -94,34 +100,38 @@ def push_height(obj: ShelfObject) -> float:
 
 def push_path(action: Action, obj: ShelfObject, config: Config,
               tool: BluctionTool = DEFAULT_TOOL) -> list[Segment]:
-    """approach, insert, push, retract (see the module docstring)."""
+    """approach, insert, push, back off, retract (see the module docstring)."""
     if action.dx == 0.0:
         raise ValueError("a push needs a non-zero dx")
     sign = 1.0 if action.dx > 0 else -1.0
     x, y, bottom = obj.position
     face = x - sign * obj.size[0] / 2  # the face the blade pushes on
     # Put the push point (on the tool's mid-plane) beside the face, at the push height, half
-    # the object's depth along; the TCP follows from the tool's geometry.
+    # the object's depth along; the TCP follows from the tool's geometry. Then keep the tip
+    # off what stands behind the object and off the back wall.
     point = np.array([face - sign * (tool.half_width + PUSH_GAP), y, bottom + push_height(obj)])
     tcp = point - tcp_offset_in_shelf(tool.push_point)
+    behind_limit = y - obj.size[1] / 2 - BACK_FACE_MARGIN + tool.tip_overhang
     back_limit = -config.shelf.depth / 2 + tool.tip_overhang + BACK_WALL_CLEARANCE
-    tcp[1] = max(tcp[1], back_limit)
+    tcp[1] = max(tcp[1], behind_limit, back_limit)
     contact = _point(tcp)
     standoff = _point(tcp + np.array([0.0, config.motion.approach_distance, 0.0]))
     entry = (contact[0], max(entry_y(config), standoff[1]), contact[2])
     pushed = _point(tcp + np.array([sign * (abs(action.dx) + PUSH_GAP), 0.0, 0.0]))
-    retreat = (pushed[0] - sign * PUSH_BACKOFF, entry[1], pushed[2])
+    off = (pushed[0] - sign * PUSH_BACKOFF, pushed[1], pushed[2])
+    retreat = (off[0], entry[1], off[2])
     return [
         Segment("approach", entry, standoff, vacuum=False),
         Segment("insert", standoff, contact, vacuum=False),
         Segment("push", contact, pushed, vacuum=False),
-        Segment("retract", pushed, retreat, vacuum=False),
+        Segment("back off", pushed, off, vacuum=False),
+        Segment("retract", off, retreat, vacuum=False),
     ]
 
 
 def suction_path(action: Action, obj: ShelfObject, config: Config) -> list[Segment]:
     """approach, contact, vacuum on, lift, pull out, translate, push in, lower, vacuum off,
-    retract (see the module docstring)."""
+    rise, retract (see the module docstring)."""
     qx, qy = action.q[0], action.q[1]
     if not _on_top_face(obj, qx, qy):
         raise ValueError(f"the suction cup at ({qx:+.3f}, {qy:+.3f}) misses the top face of "
@@ -137,7 +147,8 @@ def suction_path(action: Action, obj: ShelfObject, config: Config) -> list[Segme
     moved = (x1, pulled[1], action.place_z)
     entered = (x1, y1, action.place_z)
     placed = (x1, y1, obj.top + action.dz)
-    leave = (x1, entry_y(config), placed[2] + CONTACT_GAP)
+    risen = (x1, y1, placed[2] + CONTACT_GAP)
+    leave = (x1, entry_y(config), risen[2])
     return [
         Segment("approach", entry, above, vacuum=False),
         Segment("contact", above, grasp, vacuum=False),
@@ -148,7 +159,8 @@ def suction_path(action: Action, obj: ShelfObject, config: Config) -> list[Segme
         Segment("push in", moved, entered, vacuum=True),
         Segment("lower", entered, placed, vacuum=True),
         Segment("vacuum off", placed, placed, vacuum=False, mode="dwell"),
-        Segment("retract", placed, leave, vacuum=False),
+        Segment("rise", placed, risen, vacuum=False),
+        Segment("retract", risen, leave, vacuum=False),
     ]
 
 

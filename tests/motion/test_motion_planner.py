@@ -45,7 +45,8 @@ def _assert_tool_follows_the_joints(p: MotionPlan, arm: FetchArm) -> None:
 
 def test_push_plan(arm: FetchArm) -> None:
     p = _plan(PUSH, arm)
-    assert [s.name for s in p.segments] == ["transit", "approach", "insert", "push", "retract"]
+    assert [s.name for s in p.segments] == ["transit", "approach", "insert", "push", "back off",
+                                          "retract"]
     _assert_feasible(p, arm)
     _assert_tool_follows_the_joints(p, arm)
     assert np.allclose(p.joints.q[0], arm.home)
@@ -60,7 +61,7 @@ def test_suction_plan(arm: FetchArm) -> None:
     p = _plan(REARRANGE, arm)
     names = [s.name for s in p.segments]
     assert names == ["transit", "approach", "contact", "vacuum on", "lift", "pull out",
-                     "translate", "push in", "lower", "vacuum off", "retract"]
+                     "translate", "push in", "lower", "vacuum off", "rise", "retract"]
     _assert_feasible(p, arm)
     _assert_tool_follows_the_joints(p, arm)
     on = [names.index(n) for n in ("vacuum on", "lift", "pull out", "translate", "push in",

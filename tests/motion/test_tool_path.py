@@ -14,7 +14,7 @@ from staxbt.world.objects import ShelfObject
 
 BOX = ShelfObject.cuboid("box", (0.08, 0.10, 0.12), (0.10, -0.05, 0.0))
 SUCTION_NAMES = ["approach", "contact", "vacuum on", "lift", "pull out", "translate", "push in",
-                 "lower", "vacuum off", "retract"]
+                 "lower", "vacuum off", "rise", "retract"]
 
 # Hand-computed from the default config and tool: approach_distance 0.10 (entry at y = 0.35),
 # pull_out_margin 0.02, CONTACT_GAP 0.01; the push point lies 0.058 m behind the TCP (+y) and
@@ -32,15 +32,18 @@ def _assert_chain(segments: list[Segment]) -> None:
 
 def test_push_plus_x_segments() -> None:
     segments = tool_path(Action("push", "box", dx=0.10), BOX, DEFAULT)
-    assert [s.name for s in segments] == ["approach", "insert", "push", "retract"]
-    # face x = 0.10 - 0.04 = 0.06; mid-plane 0.06 - 0.0175 = 0.0425; TCP y = -0.05 - 0.058;
-    # TCP z = min(0.12 / 2, 0.04) - 0.018 = 0.022.
-    contact = (0.0425, -0.108, 0.022)
+    assert [s.name for s in segments] == ["approach", "insert", "push", "back off", "retract"]
+    # face x = 0.10 - 0.04 = 0.06; mid-plane 0.06 - 0.0175 = 0.0425; TCP z = min(0.12 / 2,
+    # 0.04) - 0.018 = 0.022. The blade's middle level with the face's (TCP y = -0.05 - 0.058)
+    # would put its tip 2 cm behind the back face (y = -0.10): the tip stops 5 mm behind it,
+    # TCP y = -0.10 - 0.005 + 0.012.
+    contact = (0.0425, -0.093, 0.022)
     expected = [
-        ("approach", (0.0425, 0.35, 0.022), (0.0425, -0.008, 0.022)),
-        ("insert", (0.0425, -0.008, 0.022), contact),
-        ("push", contact, (0.1475, -0.108, 0.022)),  # dx + the 5 mm gap
-        ("retract", (0.1475, -0.108, 0.022), (0.1425, 0.35, 0.022)),  # 5 mm off the face
+        ("approach", (0.0425, 0.35, 0.022), (0.0425, 0.007, 0.022)),
+        ("insert", (0.0425, 0.007, 0.022), contact),
+        ("push", contact, (0.1475, -0.093, 0.022)),  # dx + the 5 mm gap
+        ("back off", (0.1475, -0.093, 0.022), (0.1425, -0.093, 0.022)),  # 5 mm off the face
+        ("retract", (0.1425, -0.093, 0.022), (0.1425, 0.35, 0.022)),
     ]
     for (name, start, end), (e_name, e_start, e_end) in zip(_ends(segments), expected,
                                                              strict=True):
@@ -58,6 +61,12 @@ def test_push_minus_x_uses_the_other_face() -> None:
     assert push.start[0] == pytest.approx(0.1575)
     assert push.end[0] == pytest.approx(0.1025)
     assert segments[3].end[0] == pytest.approx(0.1075)
+
+
+def test_push_blade_centres_on_a_deep_object() -> None:
+    deep = ShelfObject.cuboid("box", (0.08, 0.16, 0.12), (0.10, -0.05, 0.0))
+    contact = tool_path(Action("push", "box", dx=0.1), deep, DEFAULT)[1].end
+    assert contact[1] == pytest.approx(-0.05 - 0.058)  # the blade's middle at the face's
 
 
 def test_push_tip_stays_off_the_back_wall() -> None:
@@ -84,12 +93,13 @@ def test_rearrange_segments() -> None:
         (-0.10, -0.15, 0.14),  # pushed in by dy
         (-0.10, -0.15, 0.12),  # lowered: top at 0.12 + dz
         (-0.10, -0.15, 0.12),  # vacuum off
-        (-0.10, 0.35, 0.13),  # retracted, CONTACT_GAP above the top
+        (-0.10, -0.15, 0.13),  # risen CONTACT_GAP off the top
+        (-0.10, 0.35, 0.13),  # retracted
     ]
     assert [s.start for s in segments] == [pytest.approx(p) for p in expected_points[:-1]]
     assert segments[-1].end == pytest.approx(expected_points[-1])
     assert [s.vacuum for s in segments] == [False, False, True, True, True, True, True, True,
-                                            False, False]
+                                            False, False, False]
     assert [s.mode for s in segments].count("dwell") == 2
     assert segments[2].length == 0 and segments[8].length == 0
     _assert_chain(segments)
