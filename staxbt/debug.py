@@ -42,6 +42,10 @@ def summary(rec: Recording) -> str:
     for s in rec.topic("/step"):
         lines.append(f"  step {s['step']:2d}: {s['action']:58s} -> {s['outcome']:10s} "
                      f"visibility {s['visibility']:.2f}")
+    troubles = [o for o in rec.topic("/robot/outcome") if o["status"] not in ("done", "stopped")]
+    if troubles:
+        lines.append(f"robot outcomes other than done ({len(troubles)}):")
+        lines += [f"  {o['status']}: {o['reason']}" for o in troubles]
     if end is None:
         last = rec.ticks[-1]["tick"] if rec.ticks else 0
         lines.append(f"verdict: none — the recording stops after tick {last} (the trial was "

@@ -33,7 +33,8 @@ class TrialContext:
         self.camera = Camera.from_config(self.config.camera)
 
     def notify(self, event: str, value: Any) -> None:
-        """Tell the listeners (a recorder) what a node produced: "belief", "ranked", "motion"."""
+        """Tell the listeners (a recorder) what a node produced: "belief", "ranked", "motion",
+        "outcome" (an action and the robot's outcome of planning or executing it)."""
         for listener in self.listeners:
             listener(event, value)
 

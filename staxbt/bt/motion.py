@@ -44,6 +44,7 @@ class PlanMotion(PortBehaviour):
             return Status.FAILURE
         planned = self.context.robot.plan(action)
         if isinstance(planned, Outcome):
+            self.context.notify("outcome", (action, planned))
             self.set_output("error", f"{planned.status}: {planned.reason}")
             self.feedback_message = f"{planned.status} in segment {planned.segment}: " \
                                     f"{planned.reason}"
@@ -79,6 +80,7 @@ class ExecuteMotion(PortBehaviour):
             self.feedback_message = "moving"
             return Status.RUNNING
         self._running = False
+        self.context.notify("outcome", (self.get_input("motion").action, outcome))
         self.set_output("outcome", outcome)
         self.set_output("error", "" if outcome.executed else f"{outcome.status}: "
                         f"{outcome.reason}")

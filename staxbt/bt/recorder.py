@@ -58,7 +58,7 @@ TOPICS = {
     "/camera/depth": "foxglove.RawImage", "/camera/segmentation": "foxglove.RawImage",
     "/camera/info": "staxbt.CameraInfo", "/belief": "staxbt.Belief",
     "/policy/ranked": "staxbt.Ranking", "/motion/plan": "staxbt.MotionPlan",
-    "/step": "staxbt.Step",
+    "/step": "staxbt.Step", "/robot/outcome": "staxbt.Outcome",
 }
 
 
@@ -193,6 +193,13 @@ class Recorder:
         elif event == "ranked":
             self.write("/policy/ranked", {"count": len(value),
                                           "actions": [action_json(a) for a in value[:30]]})
+        elif event == "outcome":
+            action, outcome = value
+            self.write("/robot/outcome", {"action": action_json(action),
+                                          "status": outcome.status, "reason": outcome.reason,
+                                          "segment": outcome.segment,
+                                          "details": [[str(k), str(v)]
+                                                      for k, v in outcome.details]})
         elif event == "motion":
             self.write("/motion/plan", {"action": action_json(value.action),
                                         "duration": value.duration,

@@ -101,25 +101,16 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
                        "config": config.to_dict(), "tree": tree_outline(loaded),
                        **(meta or {})})
     result = TrialResult(False, 0, "", 0, 0.0)
+    watcher = _StepWatcher(result, recorder, on_step)
+    context.listeners.append(watcher.on_event)
     start = time.perf_counter()
-    last_step_at = start
     try:
         while result.ticks < MAX_TICKS:
             loaded.tree.tick()
             result.ticks += 1
             if recorder:
                 recorder.after_tick(loaded.tree)
-            steps = _get("steps", 0)
-            if steps > result.steps:
-                now = time.perf_counter()
-                report = _report(steps, now - last_step_at)
-                last_step_at = now
-                result.steps = steps
-                result.reports.append(report)
-                if recorder:
-                    recorder.step(_step_record(report))
-                if on_step:
-                    on_step(report)
+            watcher.check()
             if loaded.root.status != Status.RUNNING:
                 break
     except KeyboardInterrupt:
@@ -139,23 +130,54 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
     return result
 
 
-def _report(steps: int, wall: float) -> StepReport:
-    belief = _get("belief")
-    action = _get("action") or _last_action()
-    outcome = _get("outcome")
-    return StepReport(steps, action.describe() if action else "?",
-                      f"{outcome.status}" if outcome else "?",
-                      belief.visibility if belief is not None else 0.0,
-                      _get("decision_s", 0.0) or 0.0, wall)
+class _StepWatcher:
+    """Reports each executed step when the tree counts it.
+
+    A step is reported at the first look after the step counter grew (the belief then shows
+    the step's result), else at the end of the tick. It names the action and outcome that
+    ExecuteMotion last reported, not the blackboard's: on a robot whose motions take several
+    ticks the tree may go on, in the same tick, to select and plan the next action.
+    """
+
+    def __init__(self, result: TrialResult, recorder: Recorder | None,
+                 on_step: Callable[[StepReport], None] | None) -> None:
+        self.result, self.recorder, self.on_step = result, recorder, on_step
+        self.executed: tuple = (None, None)
+        self.decision_s = 0.0
+        self.last_at = time.perf_counter()
+
+    def on_event(self, event: str, value) -> None:
+        if event == "outcome" and value[1].executed:
+            self.executed = value
+            self.decision_s = _get("decision_s", 0.0) or 0.0
+        elif event == "belief":
+            self.check(value)
+
+    def check(self, belief=None) -> None:
+        steps = _get("steps", 0)
+        if steps <= self.result.steps:
+            return
+        now = time.perf_counter()
+        belief = belief if belief is not None else _get("belief")
+        action, outcome = self.executed
+        report = StepReport(steps, action.describe() if action else "?",
+                            outcome.status if outcome else "?",
+                            belief.visibility if belief is not None else 0.0,
+                            self.decision_s, now - self.last_at)
+        self.last_at = now
+        self.result.steps = steps
+        self.result.reports.append(report)
+        if self.recorder:
+            self.recorder.step(_step_record(report, action, outcome))
+        if self.on_step:
+            self.on_step(report)
 
 
-def _last_action():
-    motion = _get("motion")
-    return getattr(motion, "action", None)
-
-
-def _step_record(report: StepReport) -> dict:
-    return {"step": report.step, "action": report.action, "outcome": report.outcome,
-            "visibility": report.visibility, "decision_s": report.decision_s,
-            "wall_s": report.wall_s,
-            "action_detail": action_json(_last_action())}
+def _step_record(report: StepReport, action, outcome) -> dict:
+    record = {"step": report.step, "action": report.action, "outcome": report.outcome,
+              "visibility": report.visibility, "decision_s": report.decision_s,
+              "wall_s": report.wall_s, "action_detail": action_json(action)}
+    if outcome is not None:
+        record["outcome_reason"] = outcome.reason
+        record["outcome_details"] = [[str(k), str(v)] for k, v in outcome.details]
+    return record
