@@ -180,6 +180,10 @@ class MotionConfig:
     tool_max_jerk: float = 4.0  # m/s^3
     sample_period: float = 0.02  # s, trajectory sampling
     approach_distance: float = 0.10  # m, standoff in front of the first contact
+    # foss refuses, as kinematic failures, the actions the Fetch arm cannot execute (the sim
+    # robot's own IK and planner), so that both robots agree on what is reachable. Off by
+    # default: the paper's first-order experiments have no arm.
+    foss_reach: bool = False
 
 
 @dataclass(frozen=True)
@@ -188,7 +192,34 @@ class SimConfig:
 
     timestep: float = 1.0 / 240.0
     settle_time: float = 0.5  # s of physics after each action
-    shelf_elevation: float = 0.70  # height of the shelf floor above the ground
+    step_chunk: float = 0.25  # s of simulated motion per robot step() (one tree tick)
+    # What draws the observations: "project" (the project's ray caster, exact, any machine)
+    # or "sapien" (SAPIEN's camera; needs a Vulkan device).
+    renderer: str = "project"
+    # Height of the shelf floor above the ground: the reach study (staxbt/robots/reach.py)
+    # found 0.55 m with three base stations lets the arm execute 68 % of generated actions
+    # (27 % at 0.70 m from one spot).
+    shelf_elevation: float = 0.55
+    # The Fetch base: stations along shelf x (m), the first where it starts; it drives to
+    # another at base_speed (m/s) when an action cannot be planned from where it stands.
+    base_stations: tuple[float, ...] = (0.0, -0.2, 0.2)
+    base_y: float = 0.90  # m in front of the shelf centre, facing the opening
+    base_torso: float = 0.386  # m, torso lift
+    base_speed: float = 0.2
+    # The suction cup's hold (N; the heaviest generated object weighs 22 N) and how far (m) an
+    # object may be pulled off the cup before the seal breaks.
+    suction_force: float = 60.0
+    suction_break: float = 0.015
+    # (static, dynamic) friction; PhysX averages the two bodies' values.
+    object_friction: tuple[float, float] = (0.5, 0.4)  # cardboard and plastic
+    shelf_friction: tuple[float, float] = (0.5, 0.4)  # wood
+    tool_friction: tuple[float, float] = (0.3, 0.2)  # the tool's smooth plastic blades
+    # Physical outcomes: the moved object ended farther than done_tolerance (m) from the
+    # first-order prediction, another moved farther than knock_distance (m), an object tilted
+    # more than topple_angle (degrees).
+    done_tolerance: float = 0.01
+    knock_distance: float = 0.01
+    topple_angle: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -381,7 +412,18 @@ def validate(config: Config, source: str = "config") -> None:
         fail("[policy] mcts_child_sampling", "must be 'uniform' or 'support'")
     for name in ("tool_max_velocity", "tool_max_acceleration", "tool_max_jerk", "sample_period"):
         positive("motion", name)
-    positive("sim", "timestep")
+    for name in ("timestep", "step_chunk", "base_speed", "suction_force", "suction_break",
+                 "done_tolerance", "knock_distance", "topple_angle"):
+        positive("sim", name)
+    if config.sim.renderer not in ("project", "sapien"):
+        fail("[sim] renderer", f"must be 'project' or 'sapien', got {config.sim.renderer!r}")
+    if not config.sim.base_stations:
+        fail("[sim] base_stations", "needs at least one station")
+    for name in ("object_friction", "shelf_friction", "tool_friction"):
+        static, dynamic = getattr(config.sim, name)
+        if not 0 <= dynamic <= static:
+            fail(f"[sim] {name}", f"must be [static, dynamic] with 0 <= dynamic <= static, "
+                 f"got [{static}, {dynamic}]")
     _validate_camera_sees_shelf(config, fail)
     _validate_target_fits(config, fail)
 

@@ -1,7 +1,8 @@
 """``python -m staxbt.run``: one mechanical-search trial, run by a behaviour tree.
 
-    python -m staxbt.run                                  # a generated 10-object shelf
+    python -m staxbt.run                                  # sim: a generated 10-object shelf
     python -m staxbt.run --robot foss --objects 16 --seed 3 --policy mctsss:k=2,m=500
+    python -m staxbt.run --robot foss --reach             # foss refusing what the arm can't do
     python -m staxbt.run --scene scenes.jsonl --index 4 --record trial.mcap
     python -m staxbt.run --tree trees/stax_ray_mctsss.xml
 
@@ -27,7 +28,7 @@ from staxbt.world.generate import GenerationError, generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scene
 
 register_bad_input(TreeLoadError, PolicyError, RobotUnavailableError, GenerationError)
-DEFAULT_ROBOT = "foss"
+DEFAULT_ROBOT = "sim"
 EXIT_FAILED = 1
 
 
@@ -37,6 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_argument(parser)
     parser.add_argument("--robot", choices=ROBOTS, default=DEFAULT_ROBOT,
                         help=f"which robot (default {DEFAULT_ROBOT})")
+    parser.add_argument("--renderer", choices=("project", "sapien"),
+                        help="sim: what draws the camera frames (default [sim] renderer: the "
+                        "project's ray caster; 'sapien' needs a Vulkan device)")
+    parser.add_argument("--reach", action="store_true",
+                        help="foss: refuse the actions the Fetch arm cannot reach, as sim does")
     parser.add_argument("--tree", type=Path, default=DEFAULT_TREE,
                         help="behaviour tree XML (BehaviorTree.CPP v4)")
     parser.add_argument("--policy", help="override every SelectAction's policy, e.g. darss")
@@ -59,6 +65,20 @@ def _scene(args: argparse.Namespace, config: Config) -> Scene:
                           visibility_for(config))
 
 
+def _robot_options(args: argparse.Namespace, config: Config) -> Config:
+    """The config with the robot options of the command line (recorded with the trial)."""
+    if args.renderer is not None:
+        if args.robot != "sim":
+            raise CliError(f"--renderer is an option of --robot sim, not {args.robot}")
+        config = config.with_overrides(sim={"renderer": args.renderer})
+    if args.reach:
+        if args.robot != "foss":
+            raise CliError(f"--reach is an option of --robot foss (sim always has an arm), "
+                           f"not {args.robot}")
+        config = config.with_overrides(motion={"foss_reach": True})
+    return config
+
+
 def _print_step(report: StepReport) -> None:
     print(f"step {report.step:2d}: {report.action:58s} -> {report.outcome:10s} "
           f"visibility {report.visibility:.2f}  ({1000 * report.decision_s:.0f} ms decision, "
@@ -66,7 +86,7 @@ def _print_step(report: StepReport) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    config = load_config(args.config)
+    config = _robot_options(args, load_config(args.config))
     if args.policy:
         parse_spec(args.policy)  # a bad name fails here, before anything runs
     if args.max_steps is not None and args.max_steps < 1:

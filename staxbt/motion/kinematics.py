@@ -26,7 +26,7 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from staxbt.config import DEFAULT, Config
+from staxbt.config import DEFAULT, Config, SimConfig
 from staxbt.motion.collision import LinkGeometry, PrimitiveBuilder, ShelfCollider, shelf_boxes
 from staxbt.motion.tool import working_pose
 
@@ -73,8 +73,6 @@ _DAMPING_MATRIX = _IK_DAMPING**2 * np.eye(6)
 _IK_MAX_STEP = 0.25  # rad per iteration: keeps far-from-solution steps from overshooting
 
 
-# TODO(config): move to MotionConfig (or SimConfig): the placement study's choice for a shelf
-# floor 0.70 m above the ground (assets/fetch/README.md).
 @dataclass(frozen=True)
 class BasePlacement:
     """Where the Fetch stands: base centre (x, y) on the ground in the shelf frame, heading
@@ -85,6 +83,11 @@ class BasePlacement:
     yaw: float = -math.pi / 2
     torso: float = 0.386
 
+    @classmethod
+    def station(cls, sim: SimConfig, index: int = 0) -> BasePlacement:
+        """The placement at ``sim.base_stations[index]``, facing the opening."""
+        return cls(x=sim.base_stations[index], y=sim.base_y, torso=sim.base_torso)
+
     def base_pose(self, elevation: float) -> np.ndarray:
         """base_link in the shelf frame; the ground is ``elevation`` below the shelf floor."""
         c, s = math.cos(self.yaw), math.sin(self.yaw)
@@ -92,9 +95,6 @@ class BasePlacement:
         pose[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
         pose[:3, 3] = (self.x, self.y, -elevation)
         return pose
-
-
-DEFAULT_PLACEMENT = BasePlacement()
 
 
 @dataclass(frozen=True)
@@ -116,10 +116,12 @@ class FetchArm:
     a world with another frame may move it.
     """
 
-    def __init__(self, config: Config = DEFAULT, placement: BasePlacement = DEFAULT_PLACEMENT,
+    def __init__(self, config: Config = DEFAULT, placement: BasePlacement | None = None,
                  *, scene: sapien.Scene | None = None, urdf_path: Path = URDF_PATH,
                  limits_path: Path = LIMITS_PATH) -> None:
         self.config = config
+        if placement is None:
+            placement = BasePlacement.station(config.sim)
         self.placement = placement
         self.scene = scene if scene is not None else sapien.Scene([sapien.physx.PhysxCpuSystem()])
         loader = self.scene.create_urdf_loader()

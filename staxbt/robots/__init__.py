@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from staxbt.config import Config
+from staxbt.robots.base import Robot
 from staxbt.world.scene import Scene
 
 ROBOTS = ("sim", "foss", "fetch")
@@ -12,7 +13,7 @@ class RobotUnavailableError(RuntimeError):
     """The robot cannot be used on this machine; the message says why and what to do."""
 
 
-def make_robot(name: str, config: Config, scene: Scene):
+def make_robot(name: str, config: Config, scene: Scene) -> Robot:
     """A robot by name, facing ``scene`` (simulated robots build it; fetch faces the real one)."""
     if name == "foss":
         from staxbt.robots.foss import FossRobot
@@ -20,11 +21,15 @@ def make_robot(name: str, config: Config, scene: Scene):
         return FossRobot(config, scene)
     if name == "sim":
         try:
-            from staxbt.robots.sim import SimRobot
+            from staxbt.robots.sim import SimError, SimRobot
         except ImportError as exc:
             raise RobotUnavailableError(f"robot 'sim' is not available: {exc}; install SAPIEN "
-                                   "(pip install sapien==3.0.3) or use --robot foss") from None
-        return SimRobot(config, scene)
+                                        "(pip install sapien==3.0.3) or use --robot foss"
+                                        ) from None
+        try:
+            return SimRobot(config, scene)
+        except SimError as exc:
+            raise RobotUnavailableError(f"robot 'sim': {exc}") from None
     if name == "fetch":
         raise RobotUnavailableError("robot 'fetch' needs the real Fetch: its ROS bridge and the "
                                "suction valve's CAN bus, neither of which this machine has; "

@@ -2,7 +2,9 @@
 
 It holds the exact geometric state, renders observations with the project's ray caster and
 executes actions as the collision-checked rigid moves of :mod:`staxbt.world.first_order`. It
-has no arm: planning always succeeds and a motion completes at its first :meth:`step`.
+has no arm, so a motion completes at its first :meth:`step`; with ``MotionConfig.foss_reach``
+planning refuses, as a kinematic failure, what the Fetch arm of ``sim`` could not do (the same
+check, :func:`staxbt.robots.reach.reachable`), else it always succeeds.
 """
 
 from __future__ import annotations
@@ -33,8 +35,28 @@ class FossRobot:
     def observe(self) -> Observation:
         return observe_state(self.state, self.camera)
 
-    def plan(self, action: Action) -> Motion:
+    def plan(self, action: Action) -> Motion | Outcome:
+        if self.config.motion.foss_reach:
+            failure = self._unreachable(action)
+            if failure is not None:
+                self.history.append((action, failure))
+                return failure
         return Motion(action)
+
+    def _unreachable(self, action: Action) -> Outcome | None:
+        """A kinematic failure when the arm cannot execute ``action`` as the first-order model
+        would carry it out; None when it can (or the model refuses it: step() reports that)."""
+        # Imported here: the arm model loads SAPIEN, which plain foss never needs.
+        from staxbt.robots.reach import as_executed, reachable
+
+        result = apply_action(self.state, action, self.config.actions)
+        if not result.moved:
+            return None
+        failure = reachable(as_executed(action, self.state, result),
+                            self.state.get(action.object_id), self.config)
+        if failure is None:
+            return None
+        return Outcome("kinematic_failure", failure.describe(), segment=failure.segment)
 
     def start(self, motion: Motion) -> None:
         self._motion = motion

@@ -17,9 +17,10 @@ from staxbt.motion.kinematics import (
 )
 from staxbt.motion.tool import DEFAULT_TOOL, WORKING_ROTATION, working_pose
 
-# TCP positions inside the shelf (shelf frame, m) that the default placement reaches.
+# TCP positions inside the shelf (shelf frame, m) that the default placement (the middle
+# station, the shelf floor 0.55 m up) reaches.
 SHELF_POSES = [(0.0, -0.1, 0.2), (0.2, 0.0, 0.06), (-0.2, -0.15, 0.3), (0.1, 0.15, 0.12),
-               (-0.3, -0.2, 0.1), (0.25, 0.2, 0.25)]
+               (-0.3, -0.15, 0.2), (0.25, 0.2, 0.25)]
 
 
 def _solve(arm: FetchArm, position: tuple[float, float, float]) -> np.ndarray | None:

@@ -17,8 +17,9 @@ def test_the_middle_of_the_shelf_is_reachable(arm: FetchArm) -> None:
     assert reachable_fraction(arm, grid) == 1.0
 
 
-def test_low_lines_are_traversable_and_lines_at_shoulder_height_are_not(arm: FetchArm) -> None:
-    assert traversable_fraction(arm, (-0.2, 0.0, 0.2), (0.06, 0.10)) == 1.0
-    # Near the shoulder's height, in front of it, the elbow cannot fold the wrist in close
-    # enough to bring the tool out of the shelf (see assets/fetch/README.md).
-    assert traversable_fraction(arm, (0.0,), (0.30,)) == 0.0
+def test_mid_lines_are_traversable_and_lines_at_shoulder_height_are_not(arm: FetchArm) -> None:
+    assert traversable_fraction(arm, (-0.2, 0.0, 0.2), (0.10, 0.20, 0.30)) == 1.0
+    # Near the shoulder's height (about 0.45 m above a floor 0.55 m up), in front of it, the
+    # elbow cannot fold the wrist in close enough to bring the tool out of the shelf (see
+    # assets/fetch/README.md); the side stations serve those lines.
+    assert traversable_fraction(arm, (0.0,), (0.40, 0.45)) == 0.0

@@ -1,0 +1,126 @@
+"""Reachability: which actions the Fetch arm can execute, one check shared by every robot.
+
+The Fetch is a mobile manipulator. Its base stands at one of a few **stations** along the front of
+the shelf (``SimConfig.base_stations``, metres along shelf x) and drives to another one when an
+action cannot be planned from where it stands. From one spot the level bluction tool cannot follow
+the lines that pass within about 0.29 m of the shoulder (the elbow folds to at most 129°,
+assets/fetch/README.md); a station 0.2 m to the side moves that dead zone away from the lines in the
+middle of the shelf. The share of the actions that the first-order model accepts which the arm can
+execute, on 8 generated 10-object shelves (338 actions, scene seed 1):
+
+| shelf floor | base | pushes | suction | all |
+|---|---|---|---|---|
+| 0.70 m | one spot, y = 0.90 | 0.80 | 0.12 | 0.27 |
+| 0.55 m | one spot, y = 0.85 | 0.60 | 0.32 | 0.38 |
+| **0.55 m** | **stations x = 0, ±0.2, y = 0.90** | 0.63 | 0.70 | **0.68** |
+
+(Per-action torso heights gained at most 0.02; a floor at 0.60 m with the same stations gave
+0.63, five stations at 0, ±0.15, ±0.3 m 0.70.) So staxbt uses a shelf floor 0.55 m above the
+ground and three stations (the defaults of ``SimConfig``).
+
+:func:`plan_action` tries the station the base stands at first, then the others nearest first,
+each from the arm's current joints (the arm keeps them while the base drives: it is outside the
+shelf between actions). :func:`reachable` is the same search from home at the middle station,
+for robots without an arm state (``foss``).
+
+:func:`as_executed` turns an action into the move the robot really makes: a push that the
+first-order model stops at a contact ends there (a guarded move: the tool feels the contact),
+and a suction move lowers its object until it meets its support, whatever height the action's
+``dz`` estimated. Planning that move, not the requested one, keeps ``foss`` and ``sim`` on the
+same paths.
+
+Units: metres, seconds, radians; positions in the shelf frame.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from staxbt.config import Config
+from staxbt.motion.kinematics import BasePlacement, FetchArm
+from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
+from staxbt.world.action import Action
+from staxbt.world.first_order import MoveResult
+from staxbt.world.objects import ShelfObject
+from staxbt.world.state import ShelfState
+
+
+@dataclass(frozen=True)
+class StationPlan:
+    """A motion planned from station ``station`` (an index into ``SimConfig.base_stations``)."""
+
+    station: int
+    plan: MotionPlan
+
+
+class Stations:
+    """The Fetch arm at every station of ``SimConfig.base_stations``, for one configuration
+    (build through :func:`stations`: the arms are loaded once per process and configuration)."""
+
+    def __init__(self, config: Config) -> None:
+        self.config = config
+        self.placements = tuple(BasePlacement.station(config.sim, i)
+                                for i in range(len(config.sim.base_stations)))
+        self.arms = tuple(FetchArm(config, p) for p in self.placements)
+
+    def __len__(self) -> int:
+        return len(self.arms)
+
+    @property
+    def home(self) -> np.ndarray:
+        """Home joints at the first station, where the base starts (rad)."""
+        return self.arms[0].home
+
+    def order(self, current: int) -> list[int]:
+        """Stations to try: ``current`` first, then the others nearest first."""
+        xs = [p.x for p in self.placements]
+        return sorted(range(len(xs)), key=lambda i: (abs(xs[i] - xs[current]), i))
+
+    def drive_time(self, a: int, b: int) -> float:
+        """Seconds the base takes from station ``a`` to station ``b``."""
+        return abs(self.placements[a].x - self.placements[b].x) / self.config.sim.base_speed
+
+
+@functools.lru_cache(maxsize=4)
+def stations(config: Config) -> Stations:
+    """The cached :class:`Stations` for ``config``."""
+    return Stations(config)
+
+
+def plan_action(action: Action, obj: ShelfObject, config: Config, station: int = 0,
+                current_q: np.ndarray | None = None) -> StationPlan | KinematicFailure:
+    """The motion of ``action`` on ``obj`` from the first station that can do it, trying
+    ``station`` first; the failure at ``station`` when none can."""
+    arms = stations(config)
+    first: KinematicFailure | None = None
+    for index in arms.order(station):
+        result = plan(action, obj, arms.arms[index], config, current_q)
+        if isinstance(result, MotionPlan):
+            return StationPlan(index, result)
+        if first is None:
+            first = result
+    assert first is not None
+    return first
+
+
+def reachable(action: Action, obj: ShelfObject, config: Config) -> KinematicFailure | None:
+    """None when the arm can execute ``action`` on ``obj`` (from home, any station), else why
+    not. ``obj`` is the object the action moves, as it stands before the action."""
+    result = plan_action(action, obj, config)
+    return result if isinstance(result, KinematicFailure) else None
+
+
+def as_executed(action: Action, before: ShelfState, result: MoveResult) -> Action:
+    """The move the robot makes for ``action``, given the first-order model's ``result`` of it
+    on ``before``: a push that stops at a contact ends there, and a suction move lowers its
+    object exactly onto its support. Refused actions are returned unchanged."""
+    if not result.moved:
+        return action
+    old = before.get(action.object_id).position
+    new = result.state.get(action.object_id).position
+    if action.kind == "push":
+        return replace(action, dx=new[0] - old[0])
+    return replace(action, dz=new[2] - old[2])

@@ -1,0 +1,352 @@
+"""The SAPIEN robot: moves end where the first-order model says, suction lets go, stacks stand,
+physical outcomes are detected, kinematic failures are recovered, observations match foss."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from staxbt.bt.trial import run_tree_trial
+from staxbt.config import DEFAULT
+from staxbt.episode import execute_first_feasible
+from staxbt.motion.kinematics import sapien
+from staxbt.motion.planner import KinematicFailure
+from staxbt.perception.belief import perceive
+from staxbt.policies.base import make_policy
+from staxbt.robots.base import Outcome
+from staxbt.robots.foss import FossRobot
+from staxbt.robots.reach import as_executed, reachable
+from staxbt.robots.sapien_camera import vulkan_problem
+from staxbt.robots.sim import SimError, SimRobot, classify, reconstruct, tilt
+from staxbt.world.action import Action
+from staxbt.world.first_order import apply_action
+from staxbt.world.objects import FLOOR
+from staxbt.world.scene import Scene
+
+from helpers import box, cyl, generated, make_state, target_at
+
+CONFIG = DEFAULT
+ACCURACY = 5e-3  # m: the issue's bound between the physics and the first-order model
+
+# A stack in the middle, a cuboid and a cylinder beside it, and a lone small box in front.
+SHELF = make_state(
+    [box("base", (0.10, 0.10, 0.12), (0.0, 0.0, 0.0)),
+     box("top", (0.06, 0.06, 0.08), (0.0, 0.0, 0.12)),
+     box("a", (0.08, 0.08, 0.12), (0.2, -0.05, 0.0)),
+     cyl("c", 0.04, 0.10, (-0.25, 0.05, 0.0)),
+     box("s", (0.06, 0.06, 0.06), (-0.1, 0.15, 0.0))],
+    support={"top": "base"})
+PUSH = Action("push", "c", dx=0.08)
+REARRANGE = Action("rearrange", "a", dx=-0.05, dy=-0.12, lift_z=0.13, place_z=0.13,
+                   q=(0.2, -0.05, 0.12))
+DESTACK = Action("destack", "top", dx=0.2, dy=0.05, dz=-0.12, lift_z=0.21, place_z=0.09,
+                 q=(0.0, 0.0, 0.20))
+STACK = Action("stack", "s", dx=0.3, dy=-0.2, dz=0.12, support="a", lift_z=0.19, place_z=0.19,
+               q=(-0.1, 0.15, 0.06))
+
+
+def _robot(state=SHELF, **kwargs) -> SimRobot:
+    return SimRobot(CONFIG, Scene(state), **kwargs)
+
+
+def _predicted(robot: SimRobot, action: Action):
+    return apply_action(robot.true_state(), action, CONFIG.actions).state
+
+
+def _error(robot: SimRobot, predicted, object_id: str) -> float:
+    return float(np.linalg.norm(np.subtract(robot.true_state().get(object_id).position,
+                                            predicted.get(object_id).position)))
+
+
+def _centre_error(robot: SimRobot, state) -> float:
+    """Largest distance (m) between a body's physics pose and the state's object centre."""
+    poses = robot.world.poses()
+    worst = 0.0
+    for obj in state.all_objects():
+        x, y, z = obj.position
+        centre = np.array([x, y, z + obj.height / 2])
+        worst = max(worst, float(np.linalg.norm(poses[obj.id][:3, 3] - centre)))
+    return worst
+
+
+@pytest.mark.parametrize("action", [PUSH, REARRANGE], ids=["push", "rearrange"])
+def test_move_ends_where_the_first_order_model_says(action: Action) -> None:
+    robot = _robot()
+    predicted = _predicted(robot, action)
+    outcome = robot.execute(action)
+    assert outcome.status == "done", outcome
+    assert _error(robot, predicted, action.object_id) < ACCURACY
+    assert _centre_error(robot, predicted) < ACCURACY  # the raw physics poses, not snapped
+    assert robot.true_state().support == predicted.support
+
+
+def test_suction_is_released_after_the_move() -> None:
+    robot = _robot()
+    motion = robot.plan(REARRANGE)
+    robot.start(motion)
+    held = set()
+    while (outcome := robot.step()) is None:
+        held.add(robot.holding())
+    assert outcome.status == "done"
+    assert "a" in held  # it was carried
+    assert robot.holding() is None
+    body = robot.world.bodies["a"]
+    assert np.linalg.norm(body.linear_velocity) < 1e-3  # resting, not hanging on the cup
+    assert robot.true_state().get("a").bottom == 0.0
+
+
+def test_destack_of_the_top_leaves_the_base_standing() -> None:
+    robot = _robot()
+    predicted = _predicted(robot, DESTACK)
+    outcome = robot.execute(DESTACK)
+    assert outcome.status == "done", outcome
+    state = robot.true_state()
+    assert state.support["top"] == FLOOR
+    assert _error(robot, predicted, "top") < ACCURACY
+    assert state.get("base") == SHELF.get("base")  # not moved beyond the 1 mm deadband
+    assert tilt(robot.world.poses()["base"]) < math.radians(1.0)
+
+
+def test_stack_onto_another_object() -> None:
+    robot = _robot()
+    predicted = _predicted(robot, STACK)
+    outcome = robot.execute(STACK)
+    assert outcome.status == "done", outcome
+    state = robot.true_state()
+    assert state.support["s"] == "a"
+    assert state.get("s").bottom == pytest.approx(state.get("a").top)
+    assert _error(robot, predicted, "s") < ACCURACY
+    assert not state.violations()
+
+
+def test_forced_kinematic_failure_then_reset_then_success() -> None:
+    robot = _robot(fail_plans=1)
+    failed = robot.execute(PUSH)
+    assert failed.kinematic and failed.segment == "transit"
+    assert robot.true_state() == SHELF  # nothing moved
+    assert robot.reset_arm().status == "done"
+    assert robot.execute(PUSH).status == "done"
+
+
+def test_the_runners_recovery_saves_a_forced_failure() -> None:
+    robot = _robot(fail_plans=1)
+    action, outcome, refused = execute_first_feasible(robot, [PUSH])
+    assert action == PUSH and outcome.status == "done" and refused == 0
+    assert outcome.details[0][0] == "retried after"
+    assert [o.status for _, o in robot.history] == ["kinematic_failure", "done"]
+
+
+def test_unmoved_generated_scene_is_its_own_true_state() -> None:
+    scene = generated(10, 1, 0)[0]
+    robot = SimRobot(CONFIG, scene)
+    assert robot.true_state() == scene.state
+    assert _centre_error(robot, scene.state) < 1e-3
+
+
+def test_observation_has_the_foss_format() -> None:
+    sim, foss = _robot().observe(), FossRobot(CONFIG, Scene(SHELF)).observe()
+    for name in ("rgb", "depth", "segmentation"):
+        a, b = getattr(sim, name), getattr(foss, name)
+        assert a.shape == b.shape and a.dtype == b.dtype
+        assert np.array_equal(a, b)
+    assert sim.labels == foss.labels and sim.target_label == foss.target_label
+    assert sim.target_pixels_alone == foss.target_pixels_alone
+    assert sim.camera == foss.camera
+
+
+def test_first_order_refusal_is_not_executed() -> None:
+    robot = _robot()
+    outcome = robot.execute(Action("push", "top", dx=0.1))  # a stack top is never pushed
+    assert outcome.status == "refused" and not outcome.executed
+    assert robot.true_state() == SHELF and robot.sim_time == 0.0
+
+
+def test_push_into_a_wall_stops_at_the_contact() -> None:
+    robot = _robot()
+    predicted = _predicted(robot, Action("push", "a", dx=0.3))
+    outcome = robot.execute(Action("push", "a", dx=0.3))
+    assert outcome.status == "stopped" and "wall" in outcome.reason
+    assert _error(robot, predicted, "a") < ACCURACY
+    assert robot.true_state().get("a").prism.x1 == pytest.approx(0.4, abs=ACCURACY)
+
+
+def test_object_in_the_blades_way_is_knocked() -> None:
+    # "n" stands in front of "a", inside the span the blade sweeps beside it.
+    state = make_state([box("a", (0.06, 0.06, 0.10), (0.0, -0.1, 0.0)),
+                        box("n", (0.04, 0.04, 0.10), (-0.06, 0.0, 0.0))])
+    robot = _robot(state)
+    outcome = robot.execute(Action("push", "a", dx=0.1))
+    assert outcome.status == "knocked", outcome
+    assert "n" in outcome.reason
+    assert any(oid == "n" and "knocked" in what for oid, what in outcome.details)
+
+
+def test_too_heavy_an_object_is_lost_from_the_cup() -> None:
+    heavy = CONFIG.with_overrides(objects={"density": 20000.0})  # 15 kg: over the cup's hold
+    robot = SimRobot(heavy, Scene(SHELF))
+    # Lifted high enough that dragging it along the floor cannot count as holding it.
+    outcome = robot.execute(replace(REARRANGE, lift_z=0.17, place_z=0.17))
+    assert outcome.status == "suction_lost", outcome
+    assert robot.holding() is None
+
+
+def test_toppling_is_detected_and_the_toppled_object_becomes_its_bounding_box() -> None:
+    robot = _robot()
+    robot.start(robot.plan(PUSH))
+    robot.step()
+    # Knock "s" over in the middle of the push: lying on its side, on the floor.
+    lying = robot.world.bodies["s"]
+    quarter = [math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0]
+    lying.set_entity_pose(sapien.Pose([-0.1, 0.15, CONFIG.sim.shelf_elevation + 0.03],
+                                      quarter))
+    while (outcome := robot.step()) is None:
+        pass
+    assert outcome.status == "toppled" and "s" in outcome.reason
+    s = robot.true_state().get("s")
+    assert s.shape == "cuboid" and s.size == pytest.approx((0.06, 0.06, 0.06), abs=2e-3)
+    assert robot.true_state().support["s"] == FLOOR
+
+
+def test_the_tool_is_where_the_arm_puts_it() -> None:
+    robot = _robot()
+    robot.execute(PUSH)
+    arm_tcp, tool = robot.world.tcp_link_pose(), robot.tool_pose()
+    assert np.linalg.norm(arm_tcp[:3, 3] - tool[:3, 3]) < 1e-3
+    assert np.allclose(arm_tcp[:3, :3], tool[:3, :3], atol=1e-3)
+
+
+def test_same_scene_and_action_give_the_same_physics() -> None:
+    first, second = _robot(), _robot()
+    first.execute(REARRANGE)
+    second.execute(REARRANGE)
+    a, b = first.world.poses(), second.world.poses()
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_foss_reachability_agrees_with_the_planner() -> None:
+    result = apply_action(SHELF, PUSH, CONFIG.actions)
+    assert reachable(as_executed(PUSH, SHELF, result), SHELF.get("c"), CONFIG) is None
+    # Near the wall the palm of the gripper hits the shelf's frame before the cup gets deep.
+    corner = make_state([box("w", (0.06, 0.06, 0.06), (-0.36, -0.2, 0.0))])
+    action = Action("rearrange", "w", dx=0.3, dy=0.1, lift_z=0.07, place_z=0.07,
+                    q=(-0.36, -0.2, 0.06))
+    failure = reachable(action, corner.get("w"), CONFIG)
+    assert isinstance(failure, KinematicFailure) and "front frame" in failure.reason
+    assert _robot(corner).execute(action).kinematic
+
+
+def test_sapien_renderer_needs_vulkan() -> None:
+    # tests/robots/test_sapien_camera.py checks its frames; here: it is built where Vulkan is.
+    problem = vulkan_problem()
+    if problem is None:
+        assert _robot(renderer="sapien").renderer == "sapien"
+    else:
+        with pytest.raises(SimError, match="renderer 'sapien' needs a Vulkan device"):
+            _robot(renderer="sapien")
+
+
+def test_a_move_onto_the_wrong_support_is_off_support() -> None:
+    before = make_state([box("a", (0.10, 0.10, 0.10), (0.0, 0.0, 0.0)),
+                         box("b", (0.10, 0.10, 0.10), (0.2, 0.0, 0.0)),
+                         box("m", (0.05, 0.05, 0.05), (-0.2, 0.0, 0.0))])
+    action = Action("stack", "m", dx=0.2, dz=0.10, support="a", lift_z=0.16, place_z=0.16,
+                    q=(-0.2, 0.0, 0.05))
+    prediction = apply_action(before, action, CONFIG.actions)
+    landed = before.with_moved("m", (0.2, 0.0, 0.10), "b")  # on b instead of a
+    outcome = classify(action, before, prediction, landed, {}, [])
+    assert outcome.status == "off_support" and "rests on b" in outcome.reason
+
+
+def test_reconstruct_snaps_upright_objects_and_finds_the_support_tree() -> None:
+    state = SHELF
+    objects = {o.id: o for o in state.all_objects()}
+    poses, bounds = {}, {}
+    for obj in state.all_objects():
+        x, y, z = obj.position
+        pose = np.eye(4)
+        pose[:3, 3] = (x + 0.003, y, z + obj.height / 2 + 0.0004)  # moved 3 mm, floating
+        w, d, h = obj.size
+        lo, hi = pose[:3, 3] - (w / 2, d / 2, h / 2), pose[:3, 3] + (w / 2, d / 2, h / 2)
+        poses[obj.id], bounds[obj.id] = pose, (lo, hi)
+    rebuilt = reconstruct(state, objects, poses, bounds)
+    assert rebuilt.support == state.support
+    assert rebuilt.get("top").bottom == rebuilt.get("base").top  # snapped onto its support
+    assert rebuilt.get("a").position == pytest.approx((0.203, -0.05, 0.0))
+    assert not rebuilt.violations()
+
+
+@pytest.mark.parametrize(("yaw", "size"), [(90.0, (0.06, 0.10, 0.12)),
+                                           (30.0, (0.1166, 0.1020, 0.12))])
+def test_a_turned_cuboid_is_swapped_or_becomes_its_bounding_box(yaw: float, size) -> None:
+    obj = box("b", (0.10, 0.06, 0.12), (0.0, 0.0, 0.0))
+    state = make_state([obj])
+    c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+    pose = np.eye(4)
+    pose[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    pose[:3, 3] = (0.0, 0.0, 0.06)
+    half = (np.abs(pose[:3, :3]) @ np.array([0.05, 0.03, 0.06]))
+    poses = {"b": pose, "target": np.eye(4)}
+    poses["target"][:3, 3] = (0.3, -0.2, 0.03)
+    bounds = {"b": (pose[:3, 3] - half, pose[:3, 3] + half),
+              "target": (np.array([0.27, -0.23, 0.0]), np.array([0.33, -0.17, 0.06]))}
+    objects = {o.id: o for o in state.all_objects()}
+    rebuilt = reconstruct(state, objects, poses, bounds).get("b")
+    assert rebuilt.shape == "cuboid"
+    assert rebuilt.size == pytest.approx(size, abs=1e-4)
+    assert rebuilt.position == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
+
+
+def test_a_grasp_that_finds_no_face_is_reported() -> None:
+    robot = _robot()
+    motion = robot.plan(REARRANGE)
+    # The object is taken away after planning: the cup finds air at "vacuum on".
+    robot.world.bodies["a"].set_entity_pose(sapien.Pose([0.32, 0.15, 0.61]))
+    robot.start(motion)
+    while (outcome := robot.step()) is None:
+        pass
+    assert outcome.status == "suction_lost" and "no top face" in outcome.reason
+    # Had nothing moved, the step would count as not executed.
+    prediction = apply_action(SHELF, REARRANGE, CONFIG.actions)
+    missed = classify(REARRANGE, SHELF, prediction, SHELF, {}, [("a", "no top face")], True)
+    assert missed.status == "refused" and not missed.executed
+
+
+def test_an_object_off_the_shelf_is_not_put_back_on_its_floor() -> None:
+    robot = _robot()
+    robot.world.bodies["s"].set_entity_pose(sapien.Pose([0.0, 0.6, 0.03]))  # on the ground
+    robot.execute(PUSH)
+    s = robot.true_state().get("s")
+    assert s.bottom < -0.5 and robot.true_state().violations()
+
+
+def test_the_default_tree_recovers_a_forced_kinematic_failure_on_sim() -> None:
+    lone = make_state([box("wall", (0.14, 0.06, 0.16), (0.0, 0.1, 0.0))],
+                      target=target_at(0.0, -0.1))
+    scene = Scene(lone, seed=1)
+    robot = SimRobot(CONFIG, scene, fail_plans=1)
+    result = run_tree_trial(robot, CONFIG, scene, horizon=4, seed=1)
+    assert result.success and result.steps == 1
+    (first, failed), (again, done) = robot.history
+    assert failed.kinematic and done.executed
+    assert first == again  # reset arm, then the same action once more
+
+
+def test_foss_with_reach_refuses_what_sim_cannot_plan() -> None:
+    reach = CONFIG.with_overrides(motion={"foss_reach": True})
+    failures = 0
+    for scene in generated(10, 2, 7):
+        observation = FossRobot(CONFIG, scene).observe()
+        policy = make_policy("darss", CONFIG, observation.camera)
+        policy.reset(seed=0)
+        ranked = policy.rank(perceive(observation, CONFIG))[:6]
+        for action in ranked:
+            foss = FossRobot(reach, scene).plan(action)
+            sim = SimRobot(CONFIG, scene).plan(action)
+            assert isinstance(foss, Outcome) == isinstance(sim, Outcome), action.describe()
+            if isinstance(sim, Outcome):
+                assert foss.status == sim.status and foss.reason == sim.reason
+                failures += sim.kinematic
+    assert failures  # the scenes hold unreachable actions: the check is exercised
