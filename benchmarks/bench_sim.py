@@ -56,6 +56,7 @@ class Trial:
     action_s: list[float] = field(default_factory=list)  # sim: wall s per executed action
     action_cpu_s: list[float] = field(default_factory=list)  # sim: CPU s per executed action
     sim_s: float = 0.0  # sim: simulated seconds
+    episode_s: float = 0.0  # wall s of the whole episode (perception, decisions, every plan)
 
 
 def _make_robot(name: str, config: Config, scene: Scene) -> FossRobot | SimRobot:
@@ -71,9 +72,11 @@ def run_trial(args: tuple[str, Config, Scene]) -> Trial:
     camera = Camera.from_config(config.camera)
     policy = make_policy("darss", config, camera)
     robot = _make_robot(name, config, scene)
+    start = time.perf_counter()
     result: EpisodeResult = run_episode(robot, policy, config, config.horizon(scene.n_objects),
                                         seed=scene.seed or 0)
-    trial = Trial(name, result.success, result.steps)
+    trial = Trial(name, result.success, result.steps,
+                  episode_s=time.perf_counter() - start)
     trial.outcomes.update(r.outcome.status for r in result.records)
     trial.saved = sum(1 for r in result.records
                       if r.outcome.details and r.outcome.details[0][0] == "retried after")
@@ -132,7 +135,14 @@ def table(trials: list[Trial], n_objects: int, elevation: float) -> str:
                     f"{float(np.percentile(wall, 95)):.2f} s, max {max(wall):.2f} s; CPU median "
                     f"{statistics.median(cpu):.2f} s, max {max(cpu):.2f} s; simulated "
                     f"{sum(t.sim_s for t in by['sim']) / len(wall):.1f} s per action")
+        rows.append(f"wall time per step, everything included (perception, decision, failed "
+                    f"plans, arm resets, physics): sim {_per_step(by['sim']):.2f} s, foss "
+                    f"{_per_step(by['foss']):.2f} s")
     return "\n".join(rows)
+
+
+def _per_step(trials: list[Trial]) -> float:
+    return sum(t.episode_s for t in trials) / max(1, sum(t.steps for t in trials))
 
 
 def _share(trials: list[Trial], status: str) -> str:

@@ -67,6 +67,11 @@ def test_partial_toml_keeps_defaults(tmp_path):
     ("[episode]\nvisibility_threshold = 1.5\n", "[episode] visibility_threshold"),
     ("[target]\naspect_ratio = 3.0\n", "[target] aspect_ratio"),
     ("not toml at all = = =\n", "not valid TOML"),
+    ("[sim]\nrenderer = 'vulkan'\n", "[sim] renderer"),
+    ("[sim]\nbase_stations = []\n", "[sim] base_stations"),
+    ("[sim]\nobject_friction = [0.2, 0.5]\n", "[sim] object_friction"),
+    ("[sim]\nsuction_force = 0\n", "[sim] suction_force"),
+    ("[motion]\nfoss_reach = 'yes'\n", "[motion] foss_reach"),
 ])
 def test_invalid_config_names_the_field(tmp_path, text, fragment):
     path = tmp_path / "bad.toml"

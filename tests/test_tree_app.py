@@ -149,6 +149,11 @@ def test_run_command_exit_codes(tmp_path, capsys):
     assert run_main(["--robot", "foss", "--policy", "nonsense"]) == 2
     assert run_main(["--robot", "fetch"]) == 2
     assert "needs the real Fetch" in capsys.readouterr().err
+    assert run_main(["--robot", "foss", "--renderer", "sapien"]) == 2
+    assert "--renderer is an option of --robot sim" in capsys.readouterr().err
+    assert run_main(["--robot", "sim", "--reach"]) == 2
+    assert "--reach is an option of --robot foss" in capsys.readouterr().err
+    assert run_main(["--robot", "foss", "--reach", "--scene", str(out)]) == 0
 
 
 def test_a_failed_trial_exits_1(tmp_path):
@@ -203,3 +208,10 @@ def test_the_trees_readme_table_is_the_generated_one(capsys):
     assert trees_main(["table"]) == 0
     table = capsys.readouterr().out.strip()
     assert table in (DEFAULT_TREE.parent / "README.md").read_text()
+
+
+def test_the_default_run_is_a_successful_sim_trial(capsys):
+    # What a new user gets from the README's first line: sim, 10 objects, the default tree.
+    assert run_main([]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("sim: 10 objects") and "SUCCESS" in out

@@ -4,7 +4,8 @@
   and says which segment in ``error`` (the tree, not the node, decides the recovery).
 * **ExecuteMotion** starts the motion in ``initialise()`` and reports RUNNING while the robot
   moves, one robot step per tick; it ends with the robot's outcome.
-* **ResetArm** sends the arm home (RUNNING until it is there).
+* **ResetArm** sends the arm home; the robot's reset is a short joint-space move that the
+  robot completes within the tick (it has no partial state worth interleaving).
 * **IsKinematicFailure** is a condition on ``error``, for the recovery branch.
 
     <PlanMotion action="{action}" motion="{motion}" error="{error}"/>

@@ -22,8 +22,8 @@ from staxbt.world.state import ShelfState
 SHELF_LABEL = 0
 _FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1],
                           [0, 0, 0]], dtype=float)
-_LIGHT = np.array([0.25, 1.0, 0.7]) / np.linalg.norm([0.25, 1.0, 0.7])
-_FRONT_PANEL = np.array([90, 80, 70], dtype=float)
+LIGHT = np.array([0.25, 1.0, 0.7]) / np.linalg.norm([0.25, 1.0, 0.7])
+FRONT_PANEL = np.array([90, 80, 70], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ def _background(camera: Camera, width: float, depth: float, height: float,
                 color: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
     bg_depth, face, inside = shelf_interior(camera, width, depth, height)
     shade = _shade(_FACE_NORMALS[face])
-    rgb = np.where(inside[..., None], np.asarray(color, float) * shade[..., None], _FRONT_PANEL)
+    rgb = np.where(inside[..., None], np.asarray(color, float) * shade[..., None], FRONT_PANEL)
     bg_depth.setflags(write=False)
     rgb = rgb.astype(np.uint8)
     rgb.setflags(write=False)
@@ -67,7 +67,7 @@ def shelf_background(camera: Camera, shelf: ShelfConfig) -> tuple[np.ndarray, np
 
 
 def _shade(normals: np.ndarray) -> np.ndarray:
-    return 0.45 + 0.55 * np.clip(normals @ _LIGHT, 0.0, 1.0)
+    return 0.45 + 0.55 * np.clip(normals @ LIGHT, 0.0, 1.0)
 
 
 def render(objects: Sequence[ShelfObject], labels: Sequence[int], camera: Camera,

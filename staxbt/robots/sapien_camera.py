@@ -14,7 +14,7 @@ render-only front panel in the plane of the front frame, because the project's i
 one around the opening (:func:`~staxbt.render.raycast.shelf_interior`) and perception reads
 every pixel as the shelf or an object. The arm and the tool have no render shapes (the URDF has
 no visuals), as in the project's images. The light is the project's (ambient plus one
-directional light along its ``_LIGHT``), with the intensities chosen so that SAPIEN's
+directional light along its ``LIGHT``), with the intensities chosen so that SAPIEN's
 gamma-corrected Lambert shading comes out near the project's ``0.45 + 0.55 cos``.
 
 Known differences from the project's images: the front frame and the panel are the physics
@@ -41,7 +41,7 @@ from staxbt.motion.collision import shelf_boxes
 from staxbt.motion.kinematics import sapien
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
-from staxbt.render.renderer import _FRONT_PANEL, _LIGHT, state_labels, target_pixel_count
+from staxbt.render.renderer import FRONT_PANEL, LIGHT, state_labels, target_pixel_count
 from staxbt.world.objects import ShelfObject
 from staxbt.world.state import ShelfState
 
@@ -122,7 +122,7 @@ class SapienCamera:
         panel.add_component(self._panel_render())
         scene.add_entity(panel)
         scene.set_ambient_light([AMBIENT] * 3)
-        scene.add_directional_light((-_LIGHT).tolist(), [SUN] * 3, shadow=False)
+        scene.add_directional_light((-LIGHT).tolist(), [SUN] * 3, shadow=False)
         self._sensor = sapien.render.RenderCameraComponent(camera.width, camera.height)
         self._sensor.set_perspective_parameters(NEAR, FAR, camera.fx, camera.fy, camera.cx,
                                                 camera.cy, 0.0)
@@ -138,7 +138,7 @@ class SapienCamera:
         the project's images draw everything around the opening."""
         render = sapien.render.RenderBodyComponent()
         inside = _material(self.config.shelf.color)
-        front = _material(_FRONT_PANEL)
+        front = _material(FRONT_PANEL)
         for part in shelf_boxes(self.config.shelf, self.world.elevation):
             lo, hi = np.array(part.lo), np.array(part.hi)
             centre = (lo + hi) / 2 + (0.0, 0.0, self.world.elevation)
@@ -155,7 +155,7 @@ class SapienCamera:
         parts = [((x0 - e, ground), (x0, z1 + e)), ((x1, ground), (x1 + e, z1 + e)),
                  ((x0, z1), (x1, z1 + e))]
         render = sapien.render.RenderBodyComponent()
-        material = _material(_FRONT_PANEL)
+        material = _material(FRONT_PANEL)
         for (ax, az), (bx, bz) in parts:
             lo, hi = np.array([ax, y0, az]), np.array([bx, y1, bz])
             centre = (lo + hi) / 2 + (0.0, 0.0, self.world.elevation)
