@@ -47,3 +47,15 @@ def observe(state):
     from staxbt.render.observation import observe_state
 
     return observe_state(state, Camera.from_config(DEFAULT.camera))
+
+
+def stacked_shelf():
+    """A stack in the middle, a cuboid and a cylinder beside it, a lone small box in front; the
+    target in make_state's default place, in view."""
+    return make_state(
+        [box("base", (0.10, 0.10, 0.12), (0.0, 0.0, 0.0)),
+         box("top", (0.06, 0.06, 0.08), (0.0, 0.0, 0.12)),
+         box("a", (0.08, 0.08, 0.12), (0.2, -0.05, 0.0)),
+         cyl("c", 0.04, 0.10, (-0.25, 0.05, 0.0)),
+         box("s", (0.06, 0.06, 0.06), (-0.1, 0.15, 0.0))],
+        support={"top": "base"})

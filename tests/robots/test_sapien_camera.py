@@ -19,7 +19,7 @@ from staxbt.robots.sim import SimError, SimRobot
 from staxbt.world.action import Action
 from staxbt.world.scene import Scene
 
-from helpers import box, cyl, make_state, target_at
+from helpers import box, cyl, make_state, stacked_shelf, target_at
 
 CONFIG = DEFAULT  # shelf floor 0.55 m above the ground (SimConfig.shelf_elevation)
 # |SAPIEN - project| depth on the same object, away from edges (measured with lavapipe: 95th
@@ -29,13 +29,7 @@ DEPTH_MAX = 1e-3  # m
 SEGMENTATION_AGREEMENT = 0.99  # share of equal labels away from edges
 
 # Cuboids, a stack, a cylinder (tessellated by SAPIEN); the target visible at the left.
-VISIBLE = make_state(
-    [box("base", (0.10, 0.10, 0.12), (0.0, 0.0, 0.0)),
-     box("top", (0.06, 0.06, 0.08), (0.0, 0.0, 0.12)),
-     box("a", (0.08, 0.08, 0.12), (0.2, -0.05, 0.0)),
-     cyl("c", 0.04, 0.10, (-0.25, 0.05, 0.0)),
-     box("s", (0.06, 0.06, 0.06), (-0.1, 0.15, 0.0))],
-    support={"top": "base"})
+VISIBLE = stacked_shelf()
 # The target right behind a taller, wider box.
 HIDDEN = make_state([box("wall", (0.12, 0.08, 0.12), (0.0, 0.0, 0.0)),
                      cyl("c", 0.05, 0.15, (0.2, 0.1, 0.0))],

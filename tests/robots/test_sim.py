@@ -26,19 +26,13 @@ from staxbt.world.first_order import apply_action
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene
 
-from helpers import box, cyl, generated, make_state, target_at
+from helpers import box, generated, make_state, stacked_shelf, target_at
 
 CONFIG = DEFAULT
 ACCURACY = 5e-3  # m: the bound between the physics and the first-order model
 
 # A stack in the middle, a cuboid and a cylinder beside it, and a lone small box in front.
-SHELF = make_state(
-    [box("base", (0.10, 0.10, 0.12), (0.0, 0.0, 0.0)),
-     box("top", (0.06, 0.06, 0.08), (0.0, 0.0, 0.12)),
-     box("a", (0.08, 0.08, 0.12), (0.2, -0.05, 0.0)),
-     cyl("c", 0.04, 0.10, (-0.25, 0.05, 0.0)),
-     box("s", (0.06, 0.06, 0.06), (-0.1, 0.15, 0.0))],
-    support={"top": "base"})
+SHELF = stacked_shelf()
 PUSH = Action("push", "c", dx=0.08)
 REARRANGE = Action("rearrange", "a", dx=-0.05, dy=-0.12, lift_z=0.13, place_z=0.13,
                    q=(0.2, -0.05, 0.12))
