@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import staxbt.robots.sim as sim
+import staxbt.robots.sim.robot as sim
 from staxbt.config import DEFAULT
 from staxbt.render.observation import Observation, observe_state
 from staxbt.render.raycast import shelf_interior
-from staxbt.robots.sapien_camera import vulkan_problem
 from staxbt.robots.sim import SimError, SimRobot
+from staxbt.robots.sim.camera import vulkan_problem
 from staxbt.world.action import Action
 from staxbt.world.scene import Scene
 

@@ -19,8 +19,10 @@ from staxbt.policies.base import make_policy
 from staxbt.robots.base import Outcome
 from staxbt.robots.foss import FossRobot
 from staxbt.robots.reach import as_executed, reachable
-from staxbt.robots.sapien_camera import vulkan_problem
-from staxbt.robots.sim import SimError, SimRobot, classify, reconstruct, tilt
+from staxbt.robots.sim import SimError, SimRobot
+from staxbt.robots.sim.camera import vulkan_problem
+from staxbt.robots.sim.outcomes import classify
+from staxbt.robots.sim.state import reconstruct, tilt
 from staxbt.world.action import Action
 from staxbt.world.first_order import apply_action
 from staxbt.world.objects import FLOOR

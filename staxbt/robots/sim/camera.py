@@ -1,6 +1,6 @@
 """SAPIEN's own camera for the simulated shelf (``renderer="sapien"``), where Vulkan is present.
 
-:class:`SapienCamera` renders the physics world of a :class:`~staxbt.robots.sim.ShelfWorld`
+:class:`SapienCamera` renders the physics world of a :class:`~staxbt.robots.sim.world.ShelfWorld`
 with SAPIEN's rasteriser and returns the same :class:`~staxbt.render.observation.Observation`
 as the project's ray caster (:func:`~staxbt.render.observation.observe_state`): rgb (H, W, 3)
 uint8, depth (H, W) float32 metres along the optical axis, segmentation (H, W) int32 with the
@@ -46,7 +46,7 @@ from staxbt.world.objects import ShelfObject
 from staxbt.world.state import ShelfState
 
 if TYPE_CHECKING:
-    from staxbt.robots.sim import ShelfWorld
+    from staxbt.robots.sim.world import ShelfWorld
 
 NEAR = 0.05  # m: clip planes; the camera stands about 1 m from the shelf
 FAR = 10.0  # m: also the depth reported where nothing was hit (none with the front panel)

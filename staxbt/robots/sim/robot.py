@@ -1,0 +1,352 @@
+"""``sim``: the shelf in SAPIEN physics (PhysX on the CPU), a Fetch arm and the bluction tool,
+with the :class:`~staxbt.robots.base.Robot` interface.
+
+A step
+    :meth:`SimRobot.plan` predicts the action with the first-order model on the true state (a
+    refusal is returned, not executed), plans the move as executed
+    (:func:`staxbt.robots.reach.as_executed`) over the base stations, and samples it.
+    :meth:`SimRobot.step` advances ``SimConfig.step_chunk`` s of simulated time per call and
+    returns None while the motion runs; then the world settles for ``SimConfig.settle_time``
+    and the settled poses are compared with the prediction
+    (:func:`~staxbt.robots.sim.outcomes.classify`).
+
+The physics world is :mod:`staxbt.robots.sim.world`, the state rebuilt from it
+:mod:`staxbt.robots.sim.state`, the step's outcome :mod:`staxbt.robots.sim.outcomes` and
+SAPIEN's camera :mod:`staxbt.robots.sim.camera`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from staxbt.config import Config
+from staxbt.motion.planner import KinematicFailure, MotionPlan, reset_plan
+from staxbt.render.camera import Camera
+from staxbt.render.observation import Observation, observe_state
+from staxbt.render.renderer import target_visibility
+from staxbt.robots.base import Motion, Outcome, execute_now
+from staxbt.robots.reach import StationPlan, as_executed, plan_action, stations
+from staxbt.robots.sim.camera import SapienCamera, vulkan_problem
+from staxbt.robots.sim.outcomes import classify
+from staxbt.robots.sim.state import reconstruct, tilt
+from staxbt.robots.sim.world import ShelfWorld, SimError
+from staxbt.world.action import Action
+from staxbt.world.first_order import MoveResult, apply_action
+from staxbt.world.scene import Scene
+from staxbt.world.state import ShelfState
+
+Renderer = Literal["project", "sapien"]
+GRIP_TOLERANCE = 0.005  # m: the cup grips a top face this close below it
+
+
+@dataclass(frozen=True)
+class _Track:
+    """A motion sampled for the physics: sample ``times`` (N,) s; per sample the arm joints
+    ``q`` (N, 7) rad, the base x (N,) m in the shelf frame, the vacuum (N,) and the segment
+    name; and per physics step the tool's world pose (positions (M, 3) m, quaternions (M, 4)
+    wxyz) and the index of the sample it lies in."""
+
+    times: np.ndarray
+    q: np.ndarray
+    base_x: np.ndarray
+    vacuum: np.ndarray
+    segments: tuple[str, ...]
+    positions: np.ndarray
+    quaternions: np.ndarray
+    sample: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return len(self.positions)
+
+
+@dataclass
+class _Execution:
+    """A planned action: what the first-order model predicts and how the arm will do it."""
+
+    requested: Action  # as the policy asked for it
+    action: Action  # as executed (guarded moves)
+    before: ShelfState
+    prediction: MoveResult
+    station: int
+    plan: MotionPlan
+    track: _Track
+    step: int = 0
+    settled: bool = False
+    lost: list[tuple[str, str]] = field(default_factory=list)
+    missed: bool = False  # the cup found no top face to grip
+    started: tuple[float, float] = (0.0, 0.0)  # wall and CPU clocks, for statistics only
+
+
+
+class SimRobot:
+    """The SAPIEN shelf with the :class:`~staxbt.robots.base.Robot` interface.
+
+    ``fail_plans`` injects faults: the next that many plans that the first-order model accepts
+    fail with a synthetic kinematic failure in the "transit" segment (for testing recovery).
+    """
+
+    name = "sim"
+
+    def __init__(self, config: Config, scene: Scene, *, renderer: Renderer | None = None,
+                 fail_plans: int = 0) -> None:
+        self.config = config
+        self.camera = Camera.from_config(config.camera)
+        # None: the configured one ([sim] renderer, which --renderer sets).
+        self.renderer = _check_renderer(config.sim.renderer if renderer is None else renderer)
+        self.fail_plans = fail_plans
+        self.stations = stations(config)
+        self.station = 0
+        self.q = self.stations.home.copy()
+        self._objects = {o.id: o for o in scene.state.all_objects()}
+        self.world = ShelfWorld(config, scene.state, self.stations,
+                                render=self.renderer == "sapien")
+        self._sapien_camera = (SapienCamera(self.world, config, self.camera, self._objects)
+                               if self.renderer == "sapien" else None)
+        self._place_arm(self.station, self.q)
+        self.world.settle(config.sim.settle_time)
+        self.state: ShelfState = scene.state
+        self.state = self._read_state()
+        self._toppled = self._tilted()
+        self.history: list[tuple[Action, Outcome]] = []
+        # Per executed action, from plan() to its outcome (statistics only, never decisions):
+        self.action_wall_s: list[float] = []  # wall-clock seconds
+        self.action_cpu_s: list[float] = []  # this process's CPU seconds
+        self.sim_time = 0.0  # s of simulated time spent executing
+        self._run: _Execution | None = None
+
+    # --- the Robot interface -------------------------------------------------------------
+
+    def observe(self) -> Observation:
+        """An RGB-D frame: of the physics by SAPIEN's camera (renderer "sapien"), else of the
+        true state by the project's ray caster."""
+        if self._sapien_camera is not None:
+            return self._sapien_camera.observe(self.state)
+        return observe_state(self.state, self.camera)
+
+    def plan(self, action: Action) -> Motion | Outcome:
+        """Predict, then plan the arm's motion; a refusal or kinematic failure is an Outcome."""
+        started = (time.perf_counter(), time.process_time())
+        prediction = apply_action(self.state, action, self.config.actions)
+        if not prediction.moved:
+            return self._record(action, Outcome("refused", prediction.reason,
+                                                blocked_by=prediction.blocked_by))
+        if self.fail_plans > 0:
+            self.fail_plans -= 1
+            return self._record(action, Outcome("kinematic_failure", "kinematic failure in "
+                                                "transit: injected fault", segment="transit"))
+        executed = as_executed(action, self.state, prediction)
+        obj = self.state.get(action.object_id)
+        result = plan_action(executed, obj, self.config, self.station, self.q)
+        if isinstance(result, KinematicFailure):
+            return self._record(action, Outcome("kinematic_failure", result.describe(),
+                                                segment=result.segment))
+        track = self._track(result)
+        run = _Execution(action, executed, self.state, prediction, result.station, result.plan,
+                         track, started=started)
+        return Motion(action, float(track.times[-1]), run)
+
+    def start(self, motion: Motion) -> None:
+        """Begin executing a motion returned by :meth:`plan` (nothing moves until step())."""
+        if not isinstance(motion.plan, _Execution) or motion.plan.step:
+            raise RuntimeError("start() needs a fresh motion from this robot's plan()")
+        self._run = motion.plan
+
+    def step(self) -> Outcome | None:
+        """Advance the motion by ``SimConfig.step_chunk`` s; the outcome once it has ended and
+        settled."""
+        run = self._run
+        if run is None:
+            raise RuntimeError("step() without a started motion")
+        chunk = max(1, round(self.config.sim.step_chunk / self.world.dt))
+        self._advance(run, min(run.step + chunk, run.track.steps))
+        if run.step < run.track.steps:
+            return None
+        self.world.release()
+        self.world.settle(self.config.sim.settle_time)
+        self.station, self.q = run.station, run.plan.final_q
+        self.sim_time += run.track.times[-1] + self.config.sim.settle_time
+        self._run = None
+        before = self.state
+        self.state = self._read_state()
+        tilted = self._tilted()
+        tilts = {oid: angle for oid, angle in tilted.items() if oid not in self._toppled}
+        self._toppled = tilted
+        outcome = classify(run.action, before, run.prediction, self.state, tilts, run.lost,
+                           run.missed, self.config.sim)
+        self.action_wall_s.append(time.perf_counter() - run.started[0])
+        self.action_cpu_s.append(time.process_time() - run.started[1])
+        return self._record(run.requested, outcome)
+
+    def execute(self, action: Action) -> Outcome:
+        """Plan, start and step ``action`` to its outcome."""
+        return execute_now(self, action)
+
+    def reset_arm(self) -> Outcome:
+        """Move the arm home in joint space (after withdrawing from the shelf), in the sim."""
+        arm = self.stations.arms[self.station]
+        home = reset_plan(self.q, arm, self.config)
+        track = self._track(StationPlan(self.station, home))
+        for k in range(track.steps):
+            self._physics_step(track, k)
+        self.q = home.final_q
+        self.sim_time += track.times[-1]
+        return Outcome("done", f"arm home after {track.times[-1]:.1f} s")
+
+    # --- ground truth (evaluation and the oracle only) -----------------------------------
+
+    def true_state(self) -> ShelfState:
+        """The state rebuilt from the physics after the last step (module docstring)."""
+        return self.state
+
+    def true_visibility(self) -> float:
+        """Ground-truth visibility of the target (evaluation only)."""
+        return target_visibility(self.state, self.camera)
+
+    def holding(self) -> str | None:
+        """The object attached to the suction cup now (None between actions)."""
+        return self.world.held
+
+    def tool_pose(self) -> np.ndarray:
+        """The tool's TCP pose in the shelf frame (4x4), as the physics has it."""
+        pose = self.world.tool.entity_pose.to_transformation_matrix().astype(float)
+        pose[2, 3] -= self.world.elevation
+        return pose
+
+    # --- internals -----------------------------------------------------------------------
+
+    def _record(self, action: Action, outcome: Outcome) -> Outcome:
+        self.history.append((action, outcome))
+        return outcome
+
+    def _read_state(self) -> ShelfState:
+        poses = self.world.poses()
+        bounds = {oid: self.world.bounds(oid) for oid in poses}
+        return reconstruct(self.state, self._objects, poses, bounds)
+
+    def _tilted(self) -> dict[str, float]:
+        """Objects tilted more than ``SimConfig.topple_angle`` now, and by how much (rad)."""
+        angles = {oid: tilt(p) for oid, p in self.world.poses().items()}
+        limit = math.radians(self.config.sim.topple_angle)
+        return {oid: a for oid, a in angles.items() if a > limit}
+
+    def _place_arm(self, station: int, q: np.ndarray) -> None:
+        arm = self.stations.arms[station]
+        self.world.place_arm(arm.base_pose, arm.placement.torso, q)
+
+    def _track(self, planned: StationPlan) -> _Track:
+        """Sample the base's drive to the plan's station (if it moves) and the plan."""
+        period = self.config.motion.sample_period
+        arms = self.stations
+        joints = planned.plan.joints
+        names = [planned.plan.segments[i].name for i in joints.segment]
+        q, vacuum = joints.q, joints.vacuum
+        base_x = np.full(len(q), arms.placements[planned.station].x)
+        poses = [arms.arms[planned.station].fk(qk) for qk in q]
+        drive = arms.drive_time(self.station, planned.station)
+        if drive > 0:
+            n = max(1, math.ceil(drive / period))
+            x0, x1 = arms.placements[self.station].x, arms.placements[planned.station].x
+            s = np.linspace(0.0, 1.0, n + 1)[:-1]
+            xs = x0 + (x1 - x0) * (3 * s**2 - 2 * s**3)  # smooth start and stop
+            start = arms.arms[self.station].fk(self.q)
+            shifted = [start.copy() for _ in xs]
+            for pose, x in zip(shifted, xs, strict=True):
+                pose[0, 3] += x - x0
+            q = np.concatenate((np.repeat(self.q[None], n, axis=0), q))
+            vacuum = np.concatenate((np.zeros(n, dtype=bool), vacuum))
+            base_x = np.concatenate((xs, base_x))
+            poses = shifted + poses
+            names = ["drive"] * n + names
+        times = np.arange(len(q)) * period
+        return _sample(times, q, base_x, vacuum, tuple(names), np.array(poses),
+                       self.world.dt, self.world.elevation)
+
+    def _advance(self, run: _Execution, end: int) -> None:
+        for k in range(run.step, end):
+            self._physics_step(run.track, k, run)
+        run.step = end
+
+    def _physics_step(self, track: _Track, k: int, run: _Execution | None = None) -> None:
+        sample = int(track.sample[k])
+        if k == 0 or sample != track.sample[k - 1]:
+            self._on_sample(track, sample, run)
+        self.world.step(track.positions[k], track.quaternions[k])
+        if run is not None and self.world.held is not None:
+            error = self.world.hold_error()
+            if error > self.config.sim.suction_break:
+                run.lost.append((self.world.held, f"pulled {error * 100:.1f} cm off the cup in "
+                                 f"{track.segments[sample]}"))
+                self.world.release()
+
+    def _on_sample(self, track: _Track, sample: int, run: _Execution | None) -> None:
+        """Joints and base to this sample; the vacuum switched where it changes."""
+        station_x = track.base_x[sample]
+        arm = self.stations.arms[self.station]
+        base = arm.base_pose.copy()
+        base[0, 3] = station_x
+        self.world.place_arm(base, arm.placement.torso, track.q[sample])
+        if run is None:
+            return
+        on = bool(track.vacuum[sample])
+        was_on = sample > 0 and bool(track.vacuum[sample - 1])
+        if on and not was_on and not run.lost:
+            self._grip(run, track.segments[sample])
+        elif was_on and not on:
+            self.world.release()
+
+    def _grip(self, run: _Execution, segment: str) -> None:
+        oid = run.action.object_id
+        tcp = self.tool_pose()[:3, 3]
+        lo, hi = self.world.bounds(oid)
+        over = lo[0] <= tcp[0] <= hi[0] and lo[1] <= tcp[1] <= hi[1]
+        if over and abs(hi[2] - tcp[2]) <= GRIP_TOLERANCE:
+            self.world.attach(oid)
+        else:
+            run.missed = True
+            run.lost.append((oid, f"the cup found no top face to grip in {segment}"))
+
+
+def _sample(times: np.ndarray, q: np.ndarray, base_x: np.ndarray, vacuum: np.ndarray,
+            names: tuple[str, ...], poses: np.ndarray, dt: float, elevation: float) -> _Track:
+    """Tool poses at every physics step, linear (positions) and normalised-linear
+    (orientations) between the trajectory's samples."""
+    steps = max(1, math.ceil(times[-1] / dt - 1e-9))
+    t = np.minimum(np.arange(1, steps + 1) * dt, times[-1])
+    index = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)
+    nxt = np.minimum(index + 1, len(times) - 1)
+    span = np.where(nxt > index, times[nxt] - times[index], 1.0)
+    w = ((t - times[index]) / span)[:, None]
+    positions = poses[:, :3, 3] + (0.0, 0.0, elevation)
+    xyzw = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
+    wxyz = np.concatenate((xyzw[:, 3:], xyzw[:, :3]), axis=1)
+    # Keep neighbouring quaternions in one hemisphere so that blending them never flips.
+    signs = np.sign(np.sum(wxyz[1:] * wxyz[:-1], axis=1))
+    signs[signs == 0] = 1.0
+    wxyz[1:] *= np.cumprod(signs)[:, None]
+    p = (1 - w) * positions[index] + w * positions[nxt]
+    quat = (1 - w) * wxyz[index] + w * wxyz[nxt]
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return _Track(times, q, base_x, vacuum, names, p.astype(np.float32),
+                  quat.astype(np.float32), index)
+
+
+def _check_renderer(renderer: str) -> str:
+    """The project's ray caster always works; SAPIEN's camera needs a Vulkan device."""
+    if renderer == "project":
+        return renderer
+    if renderer != "sapien":
+        raise SimError(f"unknown renderer {renderer!r}: choose 'project' or 'sapien'")
+    problem = vulkan_problem()
+    if problem is not None:
+        raise SimError(f"renderer 'sapien' needs a Vulkan device: {problem}; use "
+                       "renderer='project' (the project's ray caster)")
+    return renderer
+
+
