@@ -4,8 +4,8 @@
   and says which segment in ``error`` (the tree, not the node, decides the recovery).
 * **ExecuteMotion** starts the motion in ``initialise()`` and reports RUNNING while the robot
   moves, one robot step per tick; it ends with the robot's outcome.
-* **ResetArm** sends the arm home; the robot's reset is a short joint-space move that the
-  robot completes within the tick (it has no partial state worth interleaving).
+* **ResetArm** sends the arm home, RUNNING while it moves on a robot whose reset takes time
+  (one with ``start_reset()``; others reset within the tick).
 * **IsKinematicFailure** is a condition on ``error``, for the recovery branch.
 
     <PlanMotion action="{action}" motion="{motion}" error="{error}"/>
@@ -99,7 +99,7 @@ class ExecuteMotion(PortBehaviour):
 
 
 class ResetArm(PortBehaviour):
-    """Send the arm to its home pose."""
+    """Send the arm home, RUNNING while it moves."""
 
     KIND = NodeKind.ACTION
     DESCRIPTION = "Move the arm home (the recovery after a kinematic failure)."
@@ -108,11 +108,30 @@ class ResetArm(PortBehaviour):
     def __init__(self, name: str, context: TrialContext) -> None:
         super().__init__(name)
         self.context = context
+        self._running = False
+
+    def initialise(self) -> None:
+        start = getattr(self.context.robot, "start_reset", None)
+        self._running = start is not None
+        if start is not None:
+            start()
 
     def update(self) -> Status:
-        outcome = self.context.robot.reset_arm()
+        robot = self.context.robot
+        outcome = robot.step() if self._running else robot.reset_arm()
+        if outcome is None:
+            self.feedback_message = "moving home"
+            return Status.RUNNING
+        self._running = False
         self.feedback_message = f"arm home: {outcome.status}"
         return Status.SUCCESS if outcome.status == "done" else Status.FAILURE
+
+    def terminate(self, new_status: Status) -> None:
+        if self._running and new_status == Status.INVALID:
+            # Pre-empted on the way home: finish it, so the next motion starts from home.
+            while self.context.robot.step() is None:
+                pass
+            self._running = False
 
 
 class IsKinematicFailure(PortBehaviour):

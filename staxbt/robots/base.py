@@ -4,7 +4,9 @@ Every robot observes (one :class:`~staxbt.render.observation.Observation` format
 produced it), plans an action into a motion (a kinematic failure is a returned value, not an
 exception), executes a motion over as many :meth:`Robot.step` calls as it takes (so a behaviour
 tree keeps ticking while the arm moves) and resets its arm. :meth:`Robot.execute` does the
-three in one call for the episode runner.
+three in one call for the episode runner. A robot whose arm takes time to reset also offers
+``start_reset()``, after which :meth:`Robot.step` runs the reset like a motion (the tree's
+ResetArm then returns RUNNING meanwhile); :meth:`Robot.reset_arm` is the all-at-once form.
 """
 
 from __future__ import annotations

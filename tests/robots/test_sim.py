@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from staxbt.bt.recorder import read_recording
 from staxbt.bt.trial import run_tree_trial
 from staxbt.config import DEFAULT
 from staxbt.episode import execute_first_feasible
@@ -318,16 +319,37 @@ def test_an_object_off_the_shelf_is_not_put_back_on_its_floor() -> None:
     assert s.bottom < -0.5 and robot.true_state().violations()
 
 
-def test_the_default_tree_recovers_a_forced_kinematic_failure_on_sim() -> None:
+def test_the_default_tree_recovers_a_forced_kinematic_failure_on_sim(tmp_path) -> None:
     lone = make_state([box("wall", (0.14, 0.06, 0.16), (0.0, 0.1, 0.0))],
                       target=target_at(0.0, -0.1))
     scene = Scene(lone, seed=1)
-    robot = SimRobot(CONFIG, scene, fail_plans=1)
-    result = run_tree_trial(robot, CONFIG, scene, horizon=4, seed=1)
+    robot = SimRobot(CONFIG, scene)
+    assert robot.execute(Action("push", "wall", dx=-0.05)).executed  # the arm away from home
+    robot.fail_plans = 1
+    result = run_tree_trial(robot, CONFIG, scene, horizon=4, seed=1, record=tmp_path / "t.mcap")
     assert result.success and result.steps == 1
-    (first, failed), (again, done) = robot.history
+    _, (first, failed), (again, done) = robot.history
     assert failed.kinematic and done.executed
     assert first == again  # reset arm, then the same action once more
+    # The reset is a motion of the arm: ResetArm kept the tree ticking while it ran.
+    statuses = [n["status"] for tick in read_recording(tmp_path / "t.mcap").ticks
+                for n in tick["nodes"] if n["type"] == "ResetArm"]
+    assert "RUNNING" in statuses and statuses[-1] == "SUCCESS"
+
+
+def test_a_reset_is_stepped_like_a_motion() -> None:
+    robot = _robot()
+    robot.execute(PUSH)
+    away = robot.q.copy()
+    robot.start_reset()
+    steps = 0
+    while (outcome := robot.step()) is None:
+        steps += 1
+    home = robot.stations.arms[robot.station].home
+    assert steps >= 1 and outcome.status == "done"
+    assert not np.allclose(away, home) and np.allclose(robot.q, home, atol=1e-6)
+    assert np.allclose(robot.world.tcp_link_pose(), robot.stations.arms[robot.station].fk(home),
+                       atol=1e-3)
 
 
 def test_foss_with_reach_refuses_what_sim_cannot_plan() -> None:

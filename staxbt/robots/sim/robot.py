@@ -84,6 +84,14 @@ class _Execution:
     started: tuple[float, float] = (0.0, 0.0)  # wall and CPU clocks, for statistics only
 
 
+@dataclass
+class _Reset:
+    """The arm's way home, stepped like a motion."""
+
+    plan: MotionPlan
+    track: _Track
+    step: int = 0
+
 
 class SimRobot:
     """The SAPIEN shelf with the :class:`~staxbt.robots.base.Robot` interface.
@@ -119,7 +127,7 @@ class SimRobot:
         self.action_wall_s: list[float] = []  # wall-clock seconds
         self.action_cpu_s: list[float] = []  # this process's CPU seconds
         self.sim_time = 0.0  # s of simulated time spent executing
-        self._run: _Execution | None = None
+        self._run: _Execution | _Reset | None = None
 
     # --- the Robot interface -------------------------------------------------------------
 
@@ -154,25 +162,38 @@ class SimRobot:
 
     def start(self, motion: Motion) -> None:
         """Begin executing a motion returned by :meth:`plan` (nothing moves until step())."""
+        if self._run is not None:
+            raise RuntimeError("start() while a motion runs")
         if not isinstance(motion.plan, _Execution) or motion.plan.step:
             raise RuntimeError("start() needs a fresh motion from this robot's plan()")
         self._run = motion.plan
 
     def step(self) -> Outcome | None:
-        """Advance the motion by ``SimConfig.step_chunk`` s; the outcome once it has ended and
-        settled."""
+        """Advance the motion (or the reset) by ``SimConfig.step_chunk`` s; its outcome once it
+        has ended (and, for an action, the world has settled)."""
         run = self._run
         if run is None:
             raise RuntimeError("step() without a started motion")
         chunk = max(1, round(self.config.sim.step_chunk / self.world.dt))
-        self._advance(run, min(run.step + chunk, run.track.steps))
+        end = min(run.step + chunk, run.track.steps)
+        for k in range(run.step, end):
+            self._physics_step(run.track, k, run if isinstance(run, _Execution) else None)
+        run.step = end
         if run.step < run.track.steps:
             return None
+        self._run = None
+        if isinstance(run, _Reset):
+            self.q = run.plan.final_q
+            self.sim_time += run.track.times[-1]
+            return Outcome("done", f"arm home after {run.track.times[-1]:.1f} s")
+        return self._finish(run)
+
+    def _finish(self, run: _Execution) -> Outcome:
+        """Settle the world and judge the action against the first-order prediction."""
         self.world.release()
         self.world.settle(self.config.sim.settle_time)
         self.station, self.q = run.station, run.plan.final_q
         self.sim_time += run.track.times[-1] + self.config.sim.settle_time
-        self._run = None
         before = self.state
         self.state = self._read_state()
         tilted = self._tilted()
@@ -188,16 +209,19 @@ class SimRobot:
         """Plan, start and step ``action`` to its outcome."""
         return execute_now(self, action)
 
+    def start_reset(self) -> None:
+        """Begin moving the arm home (out of the shelf, then in joint space); step() runs it."""
+        if self._run is not None:
+            raise RuntimeError("start_reset() while a motion runs")
+        home = reset_plan(self.q, self.stations.arms[self.station], self.config)
+        self._run = _Reset(home, self._track(StationPlan(self.station, home)))
+
     def reset_arm(self) -> Outcome:
-        """Move the arm home in joint space (after withdrawing from the shelf), in the sim."""
-        arm = self.stations.arms[self.station]
-        home = reset_plan(self.q, arm, self.config)
-        track = self._track(StationPlan(self.station, home))
-        for k in range(track.steps):
-            self._physics_step(track, k)
-        self.q = home.final_q
-        self.sim_time += track.times[-1]
-        return Outcome("done", f"arm home after {track.times[-1]:.1f} s")
+        """Move the arm home, all at once (start_reset() and step() until it is there)."""
+        self.start_reset()
+        while (outcome := self.step()) is None:
+            pass
+        return outcome
 
     # --- ground truth (evaluation and the oracle only) -----------------------------------
 
@@ -267,11 +291,6 @@ class SimRobot:
         times = np.arange(len(q)) * period
         return _sample(times, q, base_x, vacuum, tuple(names), np.array(poses),
                        self.world.dt, self.world.elevation)
-
-    def _advance(self, run: _Execution, end: int) -> None:
-        for k in range(run.step, end):
-            self._physics_step(run.track, k, run)
-        run.step = end
 
     def _physics_step(self, track: _Track, k: int, run: _Execution | None = None) -> None:
         sample = int(track.sample[k])
