@@ -41,6 +41,16 @@ class BluctionTool:
     # Where a push meets the object: on a blade's outer face, half-way along the blade and this
     # far above its lower edge (low on the blade, so the cup stays clear of the floor).
     push_point_height: float = 0.015
+    tail: float = 0.258  # the shaft's back end (at the gripper) this far behind the TCP
+    top: float = 0.055  # the tool's top (blades and shaft) this far above the cup face
+
+    def extent(self, tcp: np.ndarray | tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """The tool's axis-aligned box (lo, hi corners in the shelf frame, m) with its TCP at
+        ``tcp`` in the working orientation."""
+        x, y, z = (float(v) for v in tcp)
+        lo = np.array([x - self.half_width, y - self.tip_overhang, z])
+        hi = np.array([x + self.half_width, y + self.tail, z + self.top])
+        return lo, hi
 
     @property
     def push_point(self) -> np.ndarray:

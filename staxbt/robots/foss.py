@@ -2,9 +2,10 @@
 
 It holds the exact geometric state, renders observations with the project's ray caster and
 executes actions as the collision-checked rigid moves of :mod:`staxbt.world.first_order`. It
-has no arm, so a motion completes at its first :meth:`step`; with ``MotionConfig.foss_reach``
-planning refuses, as a kinematic failure, what the Fetch arm of ``sim`` could not do (the same
-check, :func:`staxbt.robots.reach.reachable`), else it always succeeds.
+has no arm, so a motion completes at its first :meth:`step`. With ``MotionConfig.foss_reach``
+it behaves as if it had ``sim``'s arm and tool: planning refuses, as a kinematic failure, what
+the Fetch arm could not do (the same check, :func:`staxbt.robots.reach.reachable`), and it
+executes the guarded move of :func:`staxbt.robots.guarded.guarded_move`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from staxbt.render.observation import Observation, observe_state
 from staxbt.render.renderer import target_visibility
 from staxbt.robots.base import Motion, Outcome, execute_now
 from staxbt.world.action import Action
-from staxbt.world.first_order import apply_action
+from staxbt.world.first_order import MoveResult, apply_action
 from staxbt.world.scene import Scene
 from staxbt.world.state import ShelfState
 
@@ -36,27 +37,22 @@ class FossRobot:
         return observe_state(self.state, self.camera)
 
     def plan(self, action: Action) -> Motion | Outcome:
-        if self.config.motion.foss_reach:
-            failure = self._unreachable(action)
-            if failure is not None:
-                self.history.append((action, failure))
-                return failure
-        return Motion(action)
-
-    def _unreachable(self, action: Action) -> Outcome | None:
-        """A kinematic failure when the arm cannot execute ``action`` as the first-order model
-        would carry it out; None when it can (or the model refuses it: step() reports that)."""
+        if not self.config.motion.foss_reach:
+            return Motion(action)
         # Imported here: the arm model loads SAPIEN, which plain foss never needs.
-        from staxbt.robots.reach import as_executed, reachable
+        from staxbt.robots.guarded import guarded_move
+        from staxbt.robots.reach import reachable
 
         result = apply_action(self.state, action, self.config.actions)
-        if not result.moved:
-            return None
-        failure = reachable(as_executed(action, self.state, result),
-                            self.state.get(action.object_id), self.config)
-        if failure is None:
-            return None
-        return Outcome("kinematic_failure", failure.describe(), segment=failure.segment)
+        executed, prediction = guarded_move(action, self.state, result, self.config)
+        if prediction.moved:
+            failure = reachable(executed, self.state.get(action.object_id), self.config)
+            if failure is not None:
+                outcome = Outcome("kinematic_failure", failure.describe(),
+                                  segment=failure.segment)
+                self.history.append((action, outcome))
+                return outcome
+        return Motion(action, plan=prediction)
 
     def start(self, motion: Motion) -> None:
         self._motion = motion
@@ -64,11 +60,12 @@ class FossRobot:
     def step(self) -> Outcome | None:
         if self._motion is None:
             raise RuntimeError("step() without a started motion")
-        action, self._motion = self._motion.action, None
-        result = apply_action(self.state, action, self.config.actions)
+        motion, self._motion = self._motion, None
+        result = motion.plan if isinstance(motion.plan, MoveResult) else \
+            apply_action(self.state, motion.action, self.config.actions)
         self.state = result.state
         outcome = Outcome(result.status, result.reason, blocked_by=result.blocked_by)
-        self.history.append((action, outcome))
+        self.history.append((motion.action, outcome))
         return outcome
 
     def execute(self, action: Action) -> Outcome:

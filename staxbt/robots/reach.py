@@ -23,11 +23,8 @@ each from the arm's current joints (the arm keeps them while the base drives: it
 shelf between actions). :func:`reachable` is the same search from home at the middle station,
 for robots without an arm state (``foss``).
 
-:func:`as_executed` turns an action into the move the robot really makes: a push that the
-first-order model stops at a contact ends there (a guarded move: the tool feels the contact),
-and a suction move lowers its object until it meets its support, whatever height the action's
-``dz`` estimated. Planning that move, not the requested one, keeps ``foss`` and ``sim`` on the
-same paths.
+:func:`staxbt.robots.guarded.guarded_move` turns an action into the move the robot really
+makes; planning that move, not the requested one, keeps ``foss`` and ``sim`` on the same paths.
 
 Units: metres, seconds, radians; positions in the shelf frame.
 """
@@ -35,7 +32,7 @@ Units: metres, seconds, radians; positions in the shelf frame.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,9 +40,7 @@ from staxbt.config import Config
 from staxbt.motion.kinematics import BasePlacement, FetchArm
 from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
 from staxbt.world.action import Action
-from staxbt.world.first_order import MoveResult
 from staxbt.world.objects import ShelfObject
-from staxbt.world.state import ShelfState
 
 
 @dataclass(frozen=True)
@@ -111,16 +106,3 @@ def reachable(action: Action, obj: ShelfObject, config: Config) -> KinematicFail
     not. ``obj`` is the object the action moves, as it stands before the action."""
     result = plan_action(action, obj, config)
     return result if isinstance(result, KinematicFailure) else None
-
-
-def as_executed(action: Action, before: ShelfState, result: MoveResult) -> Action:
-    """The move the robot makes for ``action``, given the first-order model's ``result`` of it
-    on ``before``: a push that stops at a contact ends there, and a suction move lowers its
-    object exactly onto its support. Refused actions are returned unchanged."""
-    if not result.moved:
-        return action
-    old = before.get(action.object_id).position
-    new = result.state.get(action.object_id).position
-    if action.kind == "push":
-        return replace(action, dx=new[0] - old[0])
-    return replace(action, dz=new[2] - old[2])

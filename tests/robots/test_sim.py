@@ -14,12 +14,15 @@ from staxbt.bt.trial import run_tree_trial
 from staxbt.config import DEFAULT
 from staxbt.episode import execute_first_feasible
 from staxbt.motion.kinematics import sapien
+from staxbt.motion.path import PUSH_GAP
 from staxbt.motion.planner import KinematicFailure
+from staxbt.motion.tool import DEFAULT_TOOL, working_pose
 from staxbt.perception.belief import perceive
 from staxbt.policies.base import make_policy
 from staxbt.robots.base import Outcome
 from staxbt.robots.foss import FossRobot
-from staxbt.robots.reach import as_executed, reachable
+from staxbt.robots.guarded import as_executed, guarded_move
+from staxbt.robots.reach import reachable
 from staxbt.robots.sim import SimError, SimRobot
 from staxbt.robots.sim.camera import vulkan_problem
 from staxbt.robots.sim.outcomes import classify
@@ -170,15 +173,52 @@ def test_push_into_a_wall_stops_at_the_contact() -> None:
     assert robot.true_state().get("a").prism.x1 == pytest.approx(0.4, abs=ACCURACY)
 
 
-def test_object_in_the_blades_way_is_knocked() -> None:
-    # "n" stands in front of "a", inside the span the blade sweeps beside it.
+def test_a_push_whose_tool_cannot_get_in_is_not_made() -> None:
+    # "n" stands in front of "a", in the corridor the tool enters by to push a's -x face.
     state = make_state([box("a", (0.06, 0.06, 0.10), (0.0, -0.1, 0.0)),
                         box("n", (0.04, 0.04, 0.10), (-0.06, 0.0, 0.0))])
+    push = Action("push", "a", dx=0.1)
+    assert apply_action(state, push, CONFIG.actions).status == "done"  # the thin-blade model
     robot = _robot(state)
-    outcome = robot.execute(Action("push", "a", dx=0.1))
-    assert outcome.status == "knocked", outcome
-    assert "n" in outcome.reason
-    assert any(oid == "n" and "knocked" in what for oid, what in outcome.details)
+    outcome = robot.execute(push)
+    assert outcome.status == "refused" and outcome.blocked_by == "n"
+    assert "way in" in outcome.reason and robot.true_state() == state
+    reach = FossRobot(CONFIG.with_overrides(motion={"foss_reach": True}), Scene(state))
+    assert reach.execute(push).status == "refused"
+
+
+def test_a_push_stops_where_the_tool_meets_an_object_in_front() -> None:
+    # "f" stands in front of a's path: a slides past it, but the tool's shaft would not.
+    state = make_state([box("a", (0.06, 0.06, 0.06), (0.0, -0.1, 0.0)),
+                        box("f", (0.06, 0.06, 0.06), (0.1, 0.05, 0.0))])
+    push = Action("push", "a", dx=0.2)
+    executed, prediction = guarded_move(push, state, apply_action(state, push, CONFIG.actions),
+                                        CONFIG)
+    # The tool's +x side starts PUSH_GAP short of a's face (x = -0.03), at -0.035, and meets
+    # f's face (x = 0.07) after 0.105 m: a, PUSH_GAP ahead of it, has moved 0.100 m.
+    assert prediction.status == "stopped" and prediction.blocked_by == "f"
+    assert executed.dx == pytest.approx(0.07 - (-0.03 - PUSH_GAP) - PUSH_GAP, abs=1e-9)
+    robot = _robot(state)
+    outcome = robot.execute(push)
+    assert outcome.status == "stopped" and "tool met f" in outcome.reason
+    after = robot.true_state()
+    assert _error(robot, prediction.state, "a") < ACCURACY
+    assert np.linalg.norm(np.subtract(after.get("f").position, state.get("f").position)) < 0.005
+    foss = FossRobot(CONFIG.with_overrides(motion={"foss_reach": True}), Scene(state))
+    assert foss.execute(push).status == "stopped"
+    assert foss.true_state().get("a").position == pytest.approx(after.get("a").position,
+                                                                abs=ACCURACY)
+
+
+def test_another_object_moved_is_knocked() -> None:
+    before = make_state([box("a", (0.06, 0.06, 0.10), (0.0, -0.1, 0.0)),
+                         box("n", (0.04, 0.04, 0.10), (-0.2, 0.1, 0.0))])
+    push = Action("push", "a", dx=0.1)
+    prediction = apply_action(before, push, CONFIG.actions)
+    after = prediction.state.with_moved("n", (-0.17, 0.1, 0.0), FLOOR)  # 3 cm along
+    outcome = classify(push, before, prediction, after, {}, [])
+    assert outcome.status == "knocked" and "n moved" in outcome.reason
+    assert ("n", "knocked 3.0 cm") in outcome.details
 
 
 def test_too_heavy_an_object_is_lost_from_the_cup() -> None:
@@ -368,3 +408,14 @@ def test_foss_with_reach_refuses_what_sim_cannot_plan() -> None:
                 assert foss.status == sim.status and foss.reason == sim.reason
                 failures += sim.kinematic
     assert failures  # the scenes hold unreachable actions: the check is exercised
+
+
+def test_the_guarded_tool_box_is_the_urdf_tools() -> None:
+    robot = _robot()
+    tcp = (0.1, 0.4, 0.2)
+    robot.world.tool.set_entity_pose(robot.world.world_pose(working_pose(tcp)))
+    lo, hi = (np.asarray(v, dtype=float) for v in robot.world.tool.compute_global_aabb_tight())
+    lift = np.array([0.0, 0.0, CONFIG.sim.shelf_elevation])
+    expected_lo, expected_hi = DEFAULT_TOOL.extent(tcp)
+    assert lo - lift == pytest.approx(expected_lo, abs=1e-3)
+    assert hi - lift == pytest.approx(expected_hi, abs=1e-3)

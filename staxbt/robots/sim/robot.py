@@ -2,9 +2,10 @@
 with the :class:`~staxbt.robots.base.Robot` interface.
 
 A step
-    :meth:`SimRobot.plan` predicts the action with the first-order model on the true state (a
-    refusal is returned, not executed), plans the move as executed
-    (:func:`staxbt.robots.reach.as_executed`) over the base stations, and samples it.
+    :meth:`SimRobot.plan` predicts the guarded move of the action
+    (:func:`staxbt.robots.guarded.guarded_move`: the first-order model on the true state, and
+    the tool's own contacts; a refusal is returned, not executed), plans it over the base
+    stations, and samples it.
     :meth:`SimRobot.step` advances ``SimConfig.step_chunk`` s of simulated time per call and
     returns None while the motion runs; then the world settles for ``SimConfig.settle_time``
     and the settled poses are compared with the prediction
@@ -31,7 +32,8 @@ from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, observe_state
 from staxbt.render.renderer import target_visibility
 from staxbt.robots.base import Motion, Outcome, execute_now
-from staxbt.robots.reach import StationPlan, as_executed, plan_action, stations
+from staxbt.robots.guarded import guarded_move
+from staxbt.robots.reach import StationPlan, plan_action, stations
 from staxbt.robots.sim.camera import SapienCamera, vulkan_problem
 from staxbt.robots.sim.outcomes import classify
 from staxbt.robots.sim.state import reconstruct, tilt
@@ -141,7 +143,9 @@ class SimRobot:
     def plan(self, action: Action) -> Motion | Outcome:
         """Predict, then plan the arm's motion; a refusal or kinematic failure is an Outcome."""
         started = (time.perf_counter(), time.process_time())
-        prediction = apply_action(self.state, action, self.config.actions)
+        executed, prediction = guarded_move(
+            action, self.state, apply_action(self.state, action, self.config.actions),
+            self.config)
         if not prediction.moved:
             return self._record(action, Outcome("refused", prediction.reason,
                                                 blocked_by=prediction.blocked_by))
@@ -149,7 +153,6 @@ class SimRobot:
             self.fail_plans -= 1
             return self._record(action, Outcome("kinematic_failure", "kinematic failure in "
                                                 "transit: injected fault", segment="transit"))
-        executed = as_executed(action, self.state, prediction)
         obj = self.state.get(action.object_id)
         result = plan_action(executed, obj, self.config, self.station, self.q)
         if isinstance(result, KinematicFailure):

@@ -1,0 +1,112 @@
+"""Guarded moves: what a robot with the bluction tool really does with an accepted action.
+
+The first-order model moves only the object (its push blade is infinitely thin). The tool feels
+its contacts, so the robot makes the guarded version of each move:
+
+- a push that the first-order model stops at a contact ends there;
+- the pushing tool itself, blade and shaft from the object's back out through the opening,
+  stops at its first contact with another object (in front of the pushed one, say), and a push
+  is not made when the tool cannot get in beside the object without touching something else;
+- a suction move lowers its object until it meets its support, whatever height ``dz``
+  estimated.
+
+:func:`guarded_move` gives that move and the first-order prediction of it. ``sim`` plans,
+executes and judges the guarded move; ``foss`` with ``MotionConfig.foss_reach`` executes it
+too, so the two agree on what the tool does as well as on what the arm reaches.
+
+Units: metres; positions in the shelf frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from staxbt.config import Config
+from staxbt.motion.path import PUSH_GAP, push_path
+from staxbt.motion.tool import DEFAULT_TOOL
+from staxbt.world.action import Action
+from staxbt.world.first_order import MoveResult, apply_action
+from staxbt.world.geometry import Prism, box, collide, free_distance_x
+from staxbt.world.objects import ShelfObject
+from staxbt.world.state import ShelfState
+
+NO_MOTION = 1e-3  # m: a push the tool cannot make this long is not made
+
+
+def guarded_move(action: Action, before: ShelfState, result: MoveResult,
+                 config: Config) -> tuple[Action, MoveResult]:
+    """The move the robot makes for ``action`` and its first-order prediction, given the
+    model's ``result`` of ``action`` on ``before``. A refusal (of the model, or of the tool's
+    way in) comes back as a refused result, the state unchanged."""
+    if not result.moved:
+        return action, result
+    executed = as_executed(action, before, result)
+    if action.kind != "push":
+        return executed, result
+    return _guard_push(executed, before, result, config)
+
+
+def as_executed(action: Action, before: ShelfState, result: MoveResult) -> Action:
+    """``action`` as the first-order ``result`` carries it out on ``before``: a push that stops
+    at a contact ends there, and a suction move lowers its object exactly onto its support.
+    Refused actions are returned unchanged."""
+    if not result.moved:
+        return action
+    old = before.get(action.object_id).position
+    new = result.state.get(action.object_id).position
+    if action.kind == "push":
+        return replace(action, dx=new[0] - old[0])
+    return replace(action, dz=new[2] - old[2])
+
+
+def push_tool_volumes(action: Action, obj: ShelfObject,
+                      config: Config) -> tuple[Prism, list[Prism]]:
+    """Where the pushing tool goes: its way in (the corridor from the opening to beside the
+    object, where it stands when the push starts) and the parts of it, at that start, that
+    stick out in front of and behind the object (they sweep along x with the push; the part
+    beside the object only follows the face it pushes)."""
+    segments = push_path(action, obj, config)
+    contact = next(s.end for s in segments if s.name == "insert")
+    lo, hi = DEFAULT_TOOL.extent(contact)
+    front = config.shelf.depth / 2
+    way_in = box(lo[0], hi[0], lo[1], max(hi[1], front), lo[2], hi[2])
+    prism = obj.prism
+    parts = []
+    if hi[1] > prism.y1:
+        parts.append(box(lo[0], hi[0], prism.y1, hi[1], lo[2], hi[2]))
+    if lo[1] < prism.y0:
+        parts.append(box(lo[0], hi[0], lo[1], prism.y0, lo[2], hi[2]))
+    return way_in, parts
+
+
+def _guard_push(action: Action, before: ShelfState, result: MoveResult,
+                config: Config) -> tuple[Action, MoveResult]:
+    obj = before.get(action.object_id)
+    way_in, parts = push_tool_volumes(action, obj, config)
+    tol = config.actions.contact_tolerance
+    others = [o for o in before.all_objects() if o.id != obj.id]
+    for other in others:
+        if collide(way_in, other.prism, tol):
+            return action, MoveResult(before, "refused", f"the tool's way in beside {obj.id} "
+                                      f"is blocked by {other.id}", blocked_by=other.id)
+    direction = 1 if action.dx > 0 else -1
+    travel, by = math.inf, ""
+    for part in parts:
+        for other in others:
+            d = free_distance_x(part, other.prism, direction, tol)
+            if d < travel:
+                travel, by = d, other.id
+    # The tool starts PUSH_GAP from the face: the object moves that much less than the tool.
+    distance = travel - PUSH_GAP
+    if distance >= abs(action.dx) - 1e-9:
+        return action, result
+    if distance < NO_MOTION:
+        return action, MoveResult(before, "refused", f"pushing {obj.id}, the tool would push "
+                                  f"{by} along", blocked_by=by)
+    shorter = replace(action, dx=direction * float(np.round(distance, 6)))
+    moved = apply_action(before, shorter, config.actions)
+    return shorter, MoveResult(moved.state, "stopped", f"stopped after {distance:.3f} m: the "
+                               f"tool met {by}", blocked_by=by)
