@@ -45,13 +45,15 @@ class FossRobot:
 
         result = apply_action(self.state, action, self.config.actions)
         executed, prediction = guarded_move(action, self.state, result, self.config)
-        if prediction.moved:
-            failure = reachable(executed, self.state.get(action.object_id), self.config)
-            if failure is not None:
-                outcome = Outcome("kinematic_failure", failure.describe(),
-                                  segment=failure.segment)
-                self.history.append((action, outcome))
-                return outcome
+        outcome = None
+        if not prediction.moved:  # as sim: a refusal is the plan's answer
+            outcome = Outcome("refused", prediction.reason, blocked_by=prediction.blocked_by)
+        elif (failure := reachable(executed, self.state.get(action.object_id),
+                                   self.config)) is not None:
+            outcome = Outcome("kinematic_failure", failure.describe(), segment=failure.segment)
+        if outcome is not None:
+            self.history.append((action, outcome))
+            return outcome
         return Motion(action, plan=prediction)
 
     def start(self, motion: Motion) -> None:
