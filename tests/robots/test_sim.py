@@ -72,12 +72,18 @@ def _centre_error(robot: SimRobot, state) -> float:
     return worst
 
 
-@pytest.mark.parametrize("action", [PUSH, REARRANGE], ids=["push", "rearrange"])
-def test_move_ends_where_the_first_order_model_says(action: Action) -> None:
+def _done(action: Action):
+    """A robot on SHELF that executed ``action`` as asked, and the first-order prediction."""
     robot = _robot()
     predicted = _predicted(robot, action)
     outcome = robot.execute(action)
     assert outcome.status == "done", outcome
+    return robot, predicted
+
+
+@pytest.mark.parametrize("action", [PUSH, REARRANGE], ids=["push", "rearrange"])
+def test_move_ends_where_the_first_order_model_says(action: Action) -> None:
+    robot, predicted = _done(action)
     assert _error(robot, predicted, action.object_id) < ACCURACY
     assert _centre_error(robot, predicted) < ACCURACY  # the raw physics poses, not snapped
     assert robot.true_state().support == predicted.support
@@ -99,10 +105,7 @@ def test_suction_is_released_after_the_move() -> None:
 
 
 def test_destack_of_the_top_leaves_the_base_standing() -> None:
-    robot = _robot()
-    predicted = _predicted(robot, DESTACK)
-    outcome = robot.execute(DESTACK)
-    assert outcome.status == "done", outcome
+    robot, predicted = _done(DESTACK)
     state = robot.true_state()
     assert state.support["top"] == FLOOR
     assert _error(robot, predicted, "top") < ACCURACY
@@ -111,10 +114,7 @@ def test_destack_of_the_top_leaves_the_base_standing() -> None:
 
 
 def test_stack_onto_another_object() -> None:
-    robot = _robot()
-    predicted = _predicted(robot, STACK)
-    outcome = robot.execute(STACK)
-    assert outcome.status == "done", outcome
+    robot, predicted = _done(STACK)
     state = robot.true_state()
     assert state.support["s"] == "a"
     assert state.get("s").bottom == pytest.approx(state.get("a").top)
