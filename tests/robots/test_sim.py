@@ -12,7 +12,7 @@ import pytest
 from staxbt.bt.recorder import read_recording
 from staxbt.bt.trial import run_tree_trial
 from staxbt.config import DEFAULT
-from staxbt.episode import execute_first_feasible
+from staxbt.episode import execute_first_feasible, run_episode
 from staxbt.motion.kinematics import sapien
 from staxbt.motion.path import PUSH_GAP
 from staxbt.motion.planner import KinematicFailure
@@ -419,3 +419,20 @@ def test_the_guarded_tool_box_is_the_urdf_tools() -> None:
     expected_lo, expected_hi = DEFAULT_TOOL.extent(tcp)
     assert lo - lift == pytest.approx(expected_lo, abs=1e-3)
     assert hi - lift == pytest.approx(expected_hi, abs=1e-3)
+
+
+def test_on_generated_shelves_physics_does_what_the_guarded_model_predicts() -> None:
+    # DARSS's first four steps on generated shelves: every executed move ends as the guarded
+    # first-order model predicts (within SimConfig.done_tolerance), nothing else moving. On
+    # shelves 2 and 3 a push's tool would sweep an object in front (knocking it along without
+    # the guard); it stops at that object instead.
+    executed, tool_stops = 0, 0
+    for scene in generated(10, 4, 0):
+        robot = SimRobot(CONFIG, scene)
+        policy = make_policy("darss", CONFIG, robot.camera)
+        run_episode(robot, policy, CONFIG, horizon=4, seed=scene.seed or 0)
+        outcomes = [o for _, o in robot.history if o.executed]
+        assert all(o.status in ("done", "stopped") for o in outcomes), outcomes
+        executed += len(outcomes)
+        tool_stops += sum("the tool met" in o.reason for o in outcomes)
+    assert executed >= 8 and tool_stops >= 2
