@@ -176,7 +176,34 @@ class Fallback(_InOrder):
     ALL = "failed"
 
 
-class ReactiveSequence(ControlNode):
+class _Reactive(ControlNode):
+    """Tick every child from the first on every tick until one returns ``STOP``.
+
+    The shared body of :class:`ReactiveSequence` (stops on FAILURE) and
+    :class:`ReactiveFallback` (stops on SUCCESS): a RUNNING child halts every other one.
+    """
+
+    STOP: ClassVar[Status] = FAILURE
+    STOPPED: ClassVar[str] = "failed"
+    ALL: ClassVar[str] = "succeeded"
+
+    def _run(self) -> RunGenerator:
+        for child in self.children:
+            status = yield from self._tick(child)
+            if status == RUNNING:
+                for other in self.children:
+                    if other is not child:
+                        halt(other)
+                self.feedback_message = describe(child, "is running")
+                return RUNNING
+            if status == self.STOP:
+                self.feedback_message = describe(child, self.STOPPED)
+                return self.STOP
+        self.feedback_message = f"all {len(self.children)} children {self.ALL}"
+        return SUCCESS if self.STOP == FAILURE else FAILURE
+
+
+class ReactiveSequence(_Reactive):
     """Tick every child from the first on every tick, so earlier conditions are re-checked.
 
     BT.CPP ``ReactiveSequence``: when a child is RUNNING every other child is halted (a later
@@ -187,23 +214,8 @@ class ReactiveSequence(ControlNode):
 
     DESCRIPTION = "Re-tick all children from the first each tick; fails as soon as one fails."
 
-    def _run(self) -> RunGenerator:
-        for index, child in enumerate(self.children):
-            status = yield from self._tick(child)
-            if status == RUNNING:
-                for other_index, other in enumerate(self.children):
-                    if other_index != index:
-                        halt(other)
-                self.feedback_message = describe(child, "is running")
-                return RUNNING
-            if status == FAILURE:
-                self.feedback_message = describe(child, "failed")
-                return FAILURE
-        self.feedback_message = f"all {len(self.children)} children succeeded"
-        return SUCCESS
 
-
-class ReactiveFallback(ControlNode):
+class ReactiveFallback(_Reactive):
     """Tick every child from the first on every tick until one succeeds.
 
     BT.CPP ``ReactiveFallback``: when a child is RUNNING every other child is halted; a
@@ -213,21 +225,9 @@ class ReactiveFallback(ControlNode):
     """
 
     DESCRIPTION = "Re-tick all children from the first each tick; succeeds as soon as one does."
-
-    def _run(self) -> RunGenerator:
-        for index, child in enumerate(self.children):
-            status = yield from self._tick(child)
-            if status == RUNNING:
-                for other_index, other in enumerate(self.children):
-                    if other_index != index:
-                        halt(other)
-                self.feedback_message = describe(child, "is running")
-                return RUNNING
-            if status == SUCCESS:
-                self.feedback_message = describe(child, "succeeded")
-                return SUCCESS
-        self.feedback_message = f"all {len(self.children)} children failed"
-        return FAILURE
+    STOP = SUCCESS
+    STOPPED = "succeeded"
+    ALL = "failed"
 
 
 def threshold(value: int, child_count: int) -> int:

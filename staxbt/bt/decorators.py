@@ -158,7 +158,58 @@ class KeepRunningUntilFailure(DecoratorNode):
         return FAILURE if status == FAILURE else RUNNING
 
 
-class RetryUntilSuccessful(DecoratorNode):
+class _Loop(DecoratorNode):
+    """Tick the child again while it returns ``AGAIN``, up to the ``COUNT`` port's number of
+    times (-1: forever); the shared body of :class:`RetryUntilSuccessful` and :class:`Repeat`.
+
+    Between rounds the child is reset. A child that had been RUNNING and then finishes is
+    ticked again at once (BT.CPP loops within the tick); one that finished synchronously
+    is ticked again on the next tick (see the module notes).
+    """
+
+    COUNT: ClassVar[str] = "num_attempts"
+    AGAIN: ClassVar[Status] = FAILURE
+    ROUND: ClassVar[str] = "attempt"
+    REREAD_COUNT: ClassVar[bool] = False  # read the port again after each round
+
+    def reset_state(self) -> None:
+        self._rounds = 0
+
+    def _more(self, limit: int) -> bool:
+        return limit == -1 or self._rounds < limit
+
+    def _run(self) -> RunGenerator:
+        limit = self.get_input(self.COUNT)
+        again = "failed" if self.AGAIN == FAILURE else "succeeded"
+        while self._more(limit):
+            was_idle = self.child.status != RUNNING
+            status = yield from tick_child(self.child)
+            if status == RUNNING:
+                self.feedback_message = describe(self.child, "is running") + \
+                    f" ({self.ROUND} {self._rounds + 1})"
+                return RUNNING
+            if status != self.AGAIN:
+                self.feedback_message = self._ended(status)
+                return status
+            self._rounds += 1
+            if self.REREAD_COUNT:
+                limit = self.get_input(self.COUNT)
+            halt(self.child)
+            self.feedback_message = describe(self.child, again) + \
+                f" ({self.ROUND} {self._rounds} of {'∞' if limit == -1 else limit})"
+            if was_idle and self._more(limit):
+                return RUNNING
+        self.feedback_message = self._exhausted()
+        return self.AGAIN
+
+    def _ended(self, status: Status) -> str:
+        raise NotImplementedError
+
+    def _exhausted(self) -> str:
+        raise NotImplementedError
+
+
+class RetryUntilSuccessful(_Loop):
     """Tick a failing child again, up to ``num_attempts`` times (-1: forever).
 
     BT.CPP ``RetryNode``. SUCCESS of the child is SUCCESS; after the last failed attempt the
@@ -174,39 +225,16 @@ class RetryUntilSuccessful(DecoratorNode):
                    description="Execute again a failing child up to N times. "
                                "Use -1 to create an infinite loop."),
     )
+    REREAD_COUNT = True  # BT.CPP re-reads it: a child may change it
 
-    def reset_state(self) -> None:
-        self._attempts = 0
+    def _ended(self, status: Status) -> str:
+        return describe(self.child, "succeeded") + f" on attempt {self._rounds + 1}"
 
-    def _more(self, limit: int) -> bool:
-        return limit == -1 or self._attempts < limit
-
-    def _run(self) -> RunGenerator:
-        limit = self.get_input("num_attempts")
-        while self._more(limit):
-            was_idle = self.child.status != RUNNING
-            status = yield from tick_child(self.child)
-            if status == SUCCESS:
-                self.feedback_message = describe(self.child, "succeeded") + \
-                    f" on attempt {self._attempts + 1}"
-                return SUCCESS
-            if status == RUNNING:
-                self.feedback_message = describe(self.child, "is running") + \
-                    f" (attempt {self._attempts + 1})"
-                return RUNNING
-            self._attempts += 1
-            limit = self.get_input("num_attempts")  # BT.CPP re-reads it: a child may change it
-            halt(self.child)
-            self.feedback_message = describe(self.child, "failed") + \
-                f" (attempt {self._attempts} of {'∞' if limit == -1 else limit})"
-            if was_idle and self._more(limit):
-                return RUNNING
-        self.feedback_message = describe(self.child, "failed") + \
-            f" on all {self._attempts} attempts"
-        return FAILURE
+    def _exhausted(self) -> str:
+        return describe(self.child, "failed") + f" on all {self._rounds} attempts"
 
 
-class Repeat(DecoratorNode):
+class Repeat(_Loop):
     """Tick a succeeding child again, ``num_cycles`` times in all (-1: forever).
 
     BT.CPP ``RepeatNode``: FAILURE of the child is FAILURE; after ``num_cycles`` successes
@@ -221,34 +249,15 @@ class Repeat(DecoratorNode):
                    description="Repeat a successful child up to N times. "
                                "Use -1 to create an infinite loop."),
     )
+    COUNT = "num_cycles"
+    AGAIN = SUCCESS
+    ROUND = "cycle"
 
-    def reset_state(self) -> None:
-        self._cycles = 0
+    def _ended(self, status: Status) -> str:
+        return describe(self.child, "failed") + f" in cycle {self._rounds + 1}"
 
-    def _more(self, limit: int) -> bool:
-        return limit == -1 or self._cycles < limit
-
-    def _run(self) -> RunGenerator:
-        limit = self.get_input("num_cycles")
-        while self._more(limit):
-            was_idle = self.child.status != RUNNING
-            status = yield from tick_child(self.child)
-            if status == FAILURE:
-                self.feedback_message = describe(self.child, "failed") + \
-                    f" in cycle {self._cycles + 1}"
-                return FAILURE
-            if status == RUNNING:
-                self.feedback_message = describe(self.child, "is running") + \
-                    f" (cycle {self._cycles + 1})"
-                return RUNNING
-            self._cycles += 1
-            halt(self.child)
-            self.feedback_message = describe(self.child, "succeeded") + \
-                f" (cycle {self._cycles} of {'∞' if limit == -1 else limit})"
-            if was_idle and self._more(limit):
-                return RUNNING
-        self.feedback_message = f"'{self.child.name}' succeeded {self._cycles} times"
-        return SUCCESS
+    def _exhausted(self) -> str:
+        return f"'{self.child.name}' succeeded {self._rounds} times"
 
 
 class Timeout(DecoratorNode):

@@ -57,7 +57,31 @@ class PlanMotion(PortBehaviour):
         return Status.SUCCESS
 
 
-class ExecuteMotion(PortBehaviour):
+class _RobotMotion(PortBehaviour):
+    """A node that keeps a robot motion going, one robot step per tick.
+
+    Pre-empted mid-motion it lets the robot finish the motion it started (a physical arm
+    cannot stop mid-carry), so the next motion starts from rest.
+    """
+
+    def __init__(self, name: str, context: TrialContext) -> None:
+        super().__init__(name)
+        self.context = context
+        self._running = False
+
+    def _step(self) -> Outcome | None:
+        outcome = self.context.robot.step()
+        if outcome is not None:
+            self._running = False
+        return outcome
+
+    def terminate(self, new_status: Status) -> None:
+        if self._running and new_status == Status.INVALID:
+            while self._step() is None:
+                pass
+
+
+class ExecuteMotion(_RobotMotion):
     """Execute the motion, RUNNING while the robot moves; ends with its outcome."""
 
     KIND = NodeKind.ACTION
@@ -66,21 +90,15 @@ class ExecuteMotion(PortBehaviour):
              output_port("outcome", "Outcome", description="what happened"),
              output_port("error", "str", description="why it failed, else empty"))
 
-    def __init__(self, name: str, context: TrialContext) -> None:
-        super().__init__(name)
-        self.context = context
-        self._running = False
-
     def initialise(self) -> None:
         self.context.robot.start(self.get_input("motion"))
         self._running = True
 
     def update(self) -> Status:
-        outcome = self.context.robot.step()
+        outcome = self._step()
         if outcome is None:
             self.feedback_message = "moving"
             return Status.RUNNING
-        self._running = False
         self.context.notify("outcome", (self.get_input("motion").action, outcome))
         self.set_output("outcome", outcome)
         self.set_output("error", "" if outcome.executed else f"{outcome.status}: "
@@ -89,26 +107,13 @@ class ExecuteMotion(PortBehaviour):
                                                        else "")
         return Status.SUCCESS if outcome.executed else Status.FAILURE
 
-    def terminate(self, new_status: Status) -> None:
-        if self._running and new_status == Status.INVALID:
-            # Pre-empted mid-motion: let the robot finish the motion it started (a physical
-            # arm cannot stop mid-carry), so the next motion starts from rest.
-            while self.context.robot.step() is None:
-                pass
-            self._running = False
 
-
-class ResetArm(PortBehaviour):
+class ResetArm(_RobotMotion):
     """Send the arm home, RUNNING while it moves."""
 
     KIND = NodeKind.ACTION
     DESCRIPTION = "Move the arm home (the recovery after a kinematic failure)."
     PORTS = ()
-
-    def __init__(self, name: str, context: TrialContext) -> None:
-        super().__init__(name)
-        self.context = context
-        self._running = False
 
     def initialise(self) -> None:
         start = getattr(self.context.robot, "start_reset", None)
@@ -117,21 +122,12 @@ class ResetArm(PortBehaviour):
             start()
 
     def update(self) -> Status:
-        robot = self.context.robot
-        outcome = robot.step() if self._running else robot.reset_arm()
+        outcome = self._step() if self._running else self.context.robot.reset_arm()
         if outcome is None:
             self.feedback_message = "moving home"
             return Status.RUNNING
-        self._running = False
         self.feedback_message = f"arm home: {outcome.status}"
         return Status.SUCCESS if outcome.status == "done" else Status.FAILURE
-
-    def terminate(self, new_status: Status) -> None:
-        if self._running and new_status == Status.INVALID:
-            # Pre-empted on the way home: finish it, so the next motion starts from home.
-            while self.context.robot.step() is None:
-                pass
-            self._running = False
 
 
 class IsKinematicFailure(PortBehaviour):
