@@ -80,7 +80,6 @@ class _Execution:
     plan: MotionPlan
     track: _Track
     step: int = 0
-    settled: bool = False
     lost: list[tuple[str, str]] = field(default_factory=list)
     missed: bool = False  # the cup found no top face to grip
     started: tuple[float, float] = (0.0, 0.0)  # wall and CPU clocks, for statistics only
@@ -197,12 +196,11 @@ class SimRobot:
         self.world.settle(self.config.sim.settle_time)
         self.station, self.q = run.station, run.plan.final_q
         self.sim_time += run.track.times[-1] + self.config.sim.settle_time
-        before = self.state
         self.state = self._read_state()
         tilted = self._tilted()
         tilts = {oid: angle for oid, angle in tilted.items() if oid not in self._toppled}
         self._toppled = tilted
-        outcome = classify(run.action, before, run.prediction, self.state, tilts, run.lost,
+        outcome = classify(run.action, run.before, run.prediction, self.state, tilts, run.lost,
                            run.missed, self.config.sim)
         self.action_wall_s.append(time.perf_counter() - run.started[0])
         self.action_cpu_s.append(time.process_time() - run.started[1])
