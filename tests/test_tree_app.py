@@ -215,3 +215,15 @@ def test_the_default_run_is_a_successful_sim_trial(capsys):
     assert run_main([]) == 0
     out = capsys.readouterr().out
     assert out.startswith("sim: 10 objects") and "SUCCESS" in out
+
+
+def test_a_subtrees_literal_reaches_it_in_a_trial(tmp_path):
+    tree = """<root BTCPP_format="4" main_tree_to_execute="Main">
+      <BehaviorTree ID="Main"><SubTree ID="GiveUp" why="literal reason" _autoremap="true"/></BehaviorTree>
+      <BehaviorTree ID="GiveUp"><FailTrial reason="{why}" failure="{failure}"/></BehaviorTree>
+    </root>"""
+    scene = _lone_box()
+    result = run_tree_trial(FossRobot(DEFAULT, scene), DEFAULT, scene, tree, horizon=2,
+                            record=tmp_path / "t.mcap")
+    assert not result.success and result.failure == "literal reason"
+    assert read_recording(tmp_path / "t.mcap").start["tree_xml"] == tree

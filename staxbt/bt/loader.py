@@ -157,6 +157,7 @@ class LoadedTree:
     sources: Mapping[uuid.UUID, NodeSource]
     blackboard_seeds: Mapping[str, str]
     warnings: tuple[str, ...] = ()
+    xml: str = ""  # the source text, as loaded
 
     def source_of(self, behaviour: Behaviour) -> NodeSource:
         """The XML source of a behaviour of this tree; raises KeyError for a stranger."""
@@ -602,6 +603,7 @@ class TreeAnalysis:
     warnings: list[str] = field(default_factory=list)
     main_tree_id: str | None = None
     tree_ids: tuple[str, ...] = ()
+    xml: str = ""  # the file's text, as read
 
     @property
     def ok(self) -> bool:
@@ -622,6 +624,7 @@ def _analyse(source: str | Path, registry: NodeRegistry,
     analysis = TreeAnalysis(TEXT_LABEL)
     try:
         analysis.file, data = _read(source)
+        analysis.xml = data if isinstance(data, str) else data.decode("utf-8", "replace")
         doc = _read_document(analysis.file, parse_xml(data, analysis.file), analysis.problems)
     except TreeLoadError as error:
         analysis.problems.append(error)
@@ -675,7 +678,7 @@ def load_tree(source: str | Path, registry: NodeRegistry, *,
     _write_seeds(plan.seeds)
     return LoadedTree(root, py_trees.trees.BehaviourTree(root), analysis.main_tree_id,
                       analysis.file, MappingProxyType(sources), MappingProxyType(plan.seeds),
-                      tuple(analysis.warnings))
+                      tuple(analysis.warnings), analysis.xml)
 
 
 def _build(spec: _Spec, registry: NodeRegistry, file: str,

@@ -50,7 +50,6 @@ class TrialResult:
 
 
 def _seed_blackboard(values: dict) -> None:
-    py_trees.blackboard.Blackboard.clear()
     client = py_trees.blackboard.Client(name="trial")
     for key, value in values.items():
         client.register_key(key=f"/{key}", access=Access.WRITE)
@@ -88,6 +87,8 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
                    meta: dict | None = None) -> TrialResult:
     """Tick the tree on ``robot`` until it finishes; returns the verdict and the steps."""
     context = TrialContext(robot, config, seed=seed, policy_override=policy)
+    # A fresh blackboard before loading: the loader seeds it with the SubTrees' literals.
+    py_trees.blackboard.Blackboard.clear()
     loaded = load_trial_tree(tree, context)
     threshold = config.episode.visibility_threshold
     _seed_blackboard({"steps": 0, "horizon": horizon, "threshold": threshold, "failure": ""})
@@ -96,7 +97,7 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
         context.listeners.append(recorder.on_event)
         recorder.open({"scene": dumps(scene), "seed": seed, "robot": robot.name,
                        "policy": policy, "tree_file": str(tree),
-                       "tree_xml": Path(tree).read_text() if Path(tree).exists() else str(tree),
+                       "tree_xml": loaded.xml,
                        "horizon": horizon, "threshold": threshold,
                        "config": config.to_dict(), "tree": tree_outline(loaded),
                        **(meta or {})})
