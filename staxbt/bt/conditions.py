@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from staxbt.bt.perception import read_optional
 from staxbt.bt.ports import NodeKind, PortBehaviour, inout_port, input_port, output_port
 
 
@@ -26,7 +25,7 @@ class WithinHorizon(PortBehaviour):
              output_port("failure", "str", description="why the trial failed, when it did"))
 
     def update(self) -> Status:
-        steps = read_optional(self, "steps") or 0
+        steps = self.get_optional("steps") or 0
         horizon = self.get_input("horizon")
         self.feedback_message = f"{steps} of {horizon} steps"
         if steps < horizon:
@@ -43,7 +42,7 @@ class CountStep(PortBehaviour):
     PORTS = (inout_port("steps", "int", description="steps taken so far"),)
 
     def update(self) -> Status:
-        steps = (read_optional(self, "steps") or 0) + 1
+        steps = (self.get_optional("steps") or 0) + 1
         self.set_output("steps", steps)
         self.feedback_message = f"step {steps}"
         return Status.SUCCESS

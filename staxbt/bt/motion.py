@@ -17,7 +17,6 @@ from __future__ import annotations
 from py_trees.common import Status
 
 from staxbt.bt.context import TrialContext
-from staxbt.bt.perception import read_optional
 from staxbt.bt.ports import NodeKind, PortBehaviour, input_port, output_port
 from staxbt.robots.base import Outcome
 
@@ -38,7 +37,7 @@ class PlanMotion(PortBehaviour):
         self.context = context
 
     def update(self) -> Status:
-        action = read_optional(self, "action")
+        action = self.get_optional("action")
         if action is None:
             self.set_output("error", "no action to plan")
             self.feedback_message = "no action to plan"
@@ -138,7 +137,7 @@ class IsKinematicFailure(PortBehaviour):
     PORTS = (input_port("error", "str", default="", description="the last error"),)
 
     def update(self) -> Status:
-        error = read_optional(self, "error") or ""
+        error = self.get_optional("error") or ""
         self.feedback_message = error or "no error"
         return Status.SUCCESS if error.startswith(KINEMATIC) else Status.FAILURE
 

@@ -17,16 +17,8 @@ import time
 from py_trees.common import Status
 
 from staxbt.bt.context import TrialContext
-from staxbt.bt.ports import NodeKind, PortBehaviour, PortError, inout_port, input_port, output_port
+from staxbt.bt.ports import NodeKind, PortBehaviour, inout_port, input_port, output_port
 from staxbt.perception.belief import perceive
-
-
-def read_optional(node: PortBehaviour, port: str):
-    """An input port's value, or None when no node has written its key yet."""
-    try:
-        return node.get_input(port)
-    except PortError:
-        return None
 
 
 class Perceive(PortBehaviour):
@@ -42,7 +34,7 @@ class Perceive(PortBehaviour):
 
     def update(self) -> Status:
         start = time.perf_counter()
-        previous = read_optional(self, "belief")
+        previous = self.get_optional("belief")
         belief = perceive(self.context.robot.observe(), self.context.config, previous)
         self.set_output("belief", belief)
         self.context.notify("belief", belief)
@@ -62,7 +54,7 @@ class TargetVisible(PortBehaviour):
                         description="visibility V that counts as revealed"))
 
     def update(self) -> Status:
-        belief = read_optional(self, "belief")
+        belief = self.get_optional("belief")
         v = belief.visibility if belief is not None else 0.0
         threshold = self.get_input("threshold")
         self.feedback_message = f"visibility {v:.2f} {'>=' if v >= threshold else '<'} " \
@@ -80,6 +72,6 @@ class VerifyVisibility(TargetVisible):
 
     def update(self) -> Status:
         status = super().update()
-        belief = read_optional(self, "belief")
+        belief = self.get_optional("belief")
         self.set_output("visibility", belief.visibility if belief is not None else 0.0)
         return status

@@ -76,6 +76,10 @@ class PortError(RuntimeError):
     """A port could not be read or written while the tree ticks."""
 
 
+class PortUnsetError(PortError):
+    """An input port's blackboard key has not been written yet."""
+
+
 @dataclass(frozen=True)
 class Port:
     """One port of a node type.
@@ -433,12 +437,20 @@ class PortBehaviour(py_trees.behaviour.Behaviour):
         try:
             value = self._port_client.get(binding.key)
         except KeyError:
-            raise PortError(f"{self.name}: input port '{name}' reads {binding.key}, which no "
+            raise PortUnsetError(f"{self.name}: input port '{name}' reads {binding.key}, which no "
                             "node has written yet") from None
         try:
             return port.coerce(value)
         except PortError as error:
             raise PortError(f"{self.name}: {error} (key {binding.key})") from error
+
+    def get_optional(self, name: str) -> Any:
+        """Read input port ``name``, or None while no node has written its key (a wrong value
+        is still an error)."""
+        try:
+            return self.get_input(name)
+        except PortUnsetError:
+            return None
 
     def set_output(self, name: str, value: Any) -> None:
         """Write ``value`` to the blackboard key that output port ``name`` is connected to."""

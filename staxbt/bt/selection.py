@@ -17,7 +17,6 @@ import time
 from py_trees.common import Status
 
 from staxbt.bt.context import TrialContext
-from staxbt.bt.perception import read_optional
 from staxbt.bt.ports import NodeKind, PortBehaviour, inout_port, input_port, output_port
 
 
@@ -58,7 +57,7 @@ class NextFeasibleAction(PortBehaviour):
              output_port("action", "Action", description="the action to try, or None"))
 
     def update(self) -> Status:
-        ranked = list(read_optional(self, "ranked") or [])
+        ranked = list(self.get_optional("ranked") or [])
         if not ranked:
             self.set_output("action", None)
             self.feedback_message = "no feasible action left"
@@ -80,11 +79,11 @@ class MarkActionInfeasible(PortBehaviour):
              inout_port("infeasible", "ActionList", description="actions marked so far"))
 
     def update(self) -> Status:
-        action = read_optional(self, "action")
+        action = self.get_optional("action")
         if action is None:
             self.feedback_message = "no current action: the ranking is exhausted"
             return Status.FAILURE
-        marked = list(read_optional(self, "infeasible") or [])
+        marked = list(self.get_optional("infeasible") or [])
         marked.append(action)
         self.set_output("infeasible", marked)
         self.set_output("action", None)
