@@ -219,7 +219,9 @@ def test_the_default_run_is_a_successful_sim_trial(capsys):
 
 def test_a_subtrees_literal_reaches_it_in_a_trial(tmp_path):
     tree = """<root BTCPP_format="4" main_tree_to_execute="Main">
-      <BehaviorTree ID="Main"><SubTree ID="GiveUp" why="literal reason" _autoremap="true"/></BehaviorTree>
+      <BehaviorTree ID="Main">
+        <SubTree ID="GiveUp" why="literal reason" _autoremap="true"/>
+      </BehaviorTree>
       <BehaviorTree ID="GiveUp"><FailTrial reason="{why}" failure="{failure}"/></BehaviorTree>
     </root>"""
     scene = _lone_box()
