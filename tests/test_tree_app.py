@@ -36,9 +36,9 @@ class FlakyArm(FossRobot):
             return Outcome("kinematic_failure", "injected: no IK solution", segment="lift")
         return super().plan(action)
 
-    def reset_arm(self):
+    def start_reset(self):
         self.resets += 1
-        return super().reset_arm()
+        super().start_reset()
 
 
 def _two_steps():

@@ -4,8 +4,7 @@
   and says which segment in ``error`` (the tree, not the node, decides the recovery).
 * **ExecuteMotion** starts the motion in ``initialise()`` and reports RUNNING while the robot
   moves, one robot step per tick; it ends with the robot's outcome.
-* **ResetArm** sends the arm home, RUNNING while it moves on a robot whose reset takes time
-  (one with ``start_reset()``; others reset within the tick).
+* **ResetArm** sends the arm home, RUNNING while it moves.
 * **IsKinematicFailure** is a condition on ``error``, for the recovery branch.
 
     <PlanMotion action="{action}" motion="{motion}" error="{error}"/>
@@ -18,9 +17,7 @@ from py_trees.common import Status
 
 from staxbt.bt.context import TrialContext
 from staxbt.bt.ports import NodeKind, PortBehaviour, input_port, output_port
-from staxbt.robots.base import Outcome
-
-KINEMATIC = "kinematic_failure"
+from staxbt.robots.base import KINEMATIC_FAILURE, Outcome
 
 
 class PlanMotion(PortBehaviour):
@@ -115,13 +112,11 @@ class ResetArm(_RobotMotion):
     PORTS = ()
 
     def initialise(self) -> None:
-        start = getattr(self.context.robot, "start_reset", None)
-        self._running = start is not None
-        if start is not None:
-            start()
+        self.context.robot.start_reset()
+        self._running = True
 
     def update(self) -> Status:
-        outcome = self._step() if self._running else self.context.robot.reset_arm()
+        outcome = self._step()
         if outcome is None:
             self.feedback_message = "moving home"
             return Status.RUNNING
@@ -139,5 +134,5 @@ class IsKinematicFailure(PortBehaviour):
     def update(self) -> Status:
         error = self.get_optional("error") or ""
         self.feedback_message = error or "no error"
-        return Status.SUCCESS if error.startswith(KINEMATIC) else Status.FAILURE
+        return Status.SUCCESS if error.startswith(KINEMATIC_FAILURE) else Status.FAILURE
 

@@ -4,23 +4,36 @@ Every robot observes (one :class:`~staxbt.render.observation.Observation` format
 produced it), plans an action into a motion (a kinematic failure is a returned value, not an
 exception), executes a motion over as many :meth:`Robot.step` calls as it takes (so a behaviour
 tree keeps ticking while the arm moves) and resets its arm. :meth:`Robot.execute` does the
-three in one call for the episode runner. A robot whose arm takes time to reset also offers
-``start_reset()``, after which :meth:`Robot.step` runs the reset like a motion (the tree's
-ResetArm then returns RUNNING meanwhile); :meth:`Robot.reset_arm` is the all-at-once form.
+three in one call for the episode runner. :meth:`Robot.start_reset` starts the arm's way
+home, which :meth:`Robot.step` then runs like a motion (the tree's ResetArm returns RUNNING
+meanwhile); :meth:`Robot.reset_arm` is the all-at-once form.
+
+:class:`ShelfRobot` holds what the simulated robots share: the true state, observations drawn
+by the project's ray caster, ground truth for evaluation and the history of outcomes.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-from staxbt.render.observation import Observation
+from staxbt.config import Config
+from staxbt.render.camera import Camera
+from staxbt.render.observation import Observation, observe_state
+from staxbt.render.renderer import target_visibility
 from staxbt.world.action import Action
+from staxbt.world.first_order import MoveResult
+from staxbt.world.scene import Scene
+from staxbt.world.state import ShelfState
+
+if TYPE_CHECKING:  # the arm model loads SAPIEN, which plain foss never needs
+    from staxbt.motion.planner import KinematicFailure
 
 # "done": executed as asked; "stopped": a push ended at a contact; "refused": not executed
 # (state unchanged), e.g. a collision on the path; "kinematic_failure": the arm cannot do it;
 # the others are physical outcomes of real execution (the world changed, not as intended).
-OUTCOME_STATUSES = ("done", "stopped", "refused", "kinematic_failure", "suction_lost",
+KINEMATIC_FAILURE = "kinematic_failure"
+OUTCOME_STATUSES = ("done", "stopped", "refused", KINEMATIC_FAILURE, "suction_lost",
                     "toppled", "knocked", "off_support")
 
 
@@ -34,14 +47,28 @@ class Outcome:
     segment: str | None = None  # the motion segment of a kinematic failure
     details: tuple[tuple[str, Any], ...] = ()  # physical outcomes: (object id, what) pairs
 
+    def __post_init__(self) -> None:
+        if self.status not in OUTCOME_STATUSES:
+            raise ValueError(f"unknown outcome status {self.status!r}")
+
+    @classmethod
+    def of_move(cls, result: MoveResult) -> Outcome:
+        """The outcome the first-order model's ``result`` stands for (done, stopped, refused)."""
+        return cls(result.status, result.reason, blocked_by=result.blocked_by)
+
+    @classmethod
+    def of_failure(cls, failure: KinematicFailure) -> Outcome:
+        """A kinematic failure, naming its segment."""
+        return cls(KINEMATIC_FAILURE, failure.describe(), segment=failure.segment)
+
     @property
     def executed(self) -> bool:
         """The world changed as a result (possibly not as intended)."""
-        return self.status not in ("refused", "kinematic_failure")
+        return self.status not in ("refused", KINEMATIC_FAILURE)
 
     @property
     def kinematic(self) -> bool:
-        return self.status == "kinematic_failure"
+        return self.status == KINEMATIC_FAILURE
 
 
 @dataclass(frozen=True)
@@ -68,6 +95,8 @@ class Robot(Protocol):
 
     def execute(self, action: Action) -> Outcome: ...
 
+    def start_reset(self) -> None: ...
+
     def reset_arm(self) -> Outcome: ...
 
 
@@ -80,3 +109,47 @@ def execute_now(robot: Robot, action: Action) -> Outcome:
     while (outcome := robot.step()) is None:
         pass
     return outcome
+
+
+def reset_now(robot: Robot) -> Outcome:
+    """Start the arm's way home and step it to the end (what :meth:`Robot.reset_arm` does)."""
+    robot.start_reset()
+    while (outcome := robot.step()) is None:
+        pass
+    return outcome
+
+
+class ShelfRobot:
+    """What the simulated robots share: the true state, frames of it, the outcome history."""
+
+    name = "shelf"
+
+    def __init__(self, config: Config, scene: Scene) -> None:
+        self.config = config
+        self.camera = Camera.from_config(config.camera)
+        self.state: ShelfState = scene.state
+        self.history: list[tuple[Action, Outcome]] = []
+
+    def observe(self) -> Observation:
+        """An RGB-D frame of the true state, drawn by the project's ray caster."""
+        return observe_state(self.state, self.camera)
+
+    def execute(self, action: Action) -> Outcome:
+        """Plan, start and step ``action`` to its outcome."""
+        return execute_now(self, action)
+
+    def reset_arm(self) -> Outcome:
+        """Move the arm home, all at once."""
+        return reset_now(self)
+
+    def true_state(self) -> ShelfState:
+        """The exact state (for the oracle and evaluation; other policies never call it)."""
+        return self.state
+
+    def true_visibility(self) -> float:
+        """Ground-truth visibility (for evaluation only; policies never call this)."""
+        return target_visibility(self.state, self.camera)
+
+    def _record(self, action: Action, outcome: Outcome) -> Outcome:
+        self.history.append((action, outcome))
+        return outcome

@@ -11,30 +11,21 @@ executes the guarded move of :func:`staxbt.robots.guarded.guarded_move`.
 from __future__ import annotations
 
 from staxbt.config import Config
-from staxbt.render.camera import Camera
-from staxbt.render.observation import Observation, observe_state
-from staxbt.render.renderer import target_visibility
-from staxbt.robots.base import Motion, Outcome, execute_now
+from staxbt.robots.base import Motion, Outcome, ShelfRobot
 from staxbt.world.action import Action
 from staxbt.world.first_order import MoveResult, apply_action
 from staxbt.world.scene import Scene
-from staxbt.world.state import ShelfState
 
 
-class FossRobot:
+class FossRobot(ShelfRobot):
     """First-order simulator with the :class:`~staxbt.robots.base.Robot` interface."""
 
     name = "foss"
 
     def __init__(self, config: Config, scene: Scene) -> None:
-        self.config = config
-        self.camera = Camera.from_config(config.camera)
-        self.state: ShelfState = scene.state
-        self.history: list[tuple[Action, Outcome]] = []
+        super().__init__(config, scene)
         self._motion: Motion | None = None
-
-    def observe(self) -> Observation:
-        return observe_state(self.state, self.camera)
+        self._resetting = False
 
     def plan(self, action: Action) -> Motion | Outcome:
         if not self.config.motion.foss_reach:
@@ -43,43 +34,28 @@ class FossRobot:
         from staxbt.robots.guarded import guarded_move
         from staxbt.robots.reach import reachable
 
-        result = apply_action(self.state, action, self.config.actions)
-        executed, prediction = guarded_move(action, self.state, result, self.config)
-        outcome = None
+        executed, prediction = guarded_move(action, self.state, self.config)
         if not prediction.moved:  # as sim: a refusal is the plan's answer
-            outcome = Outcome("refused", prediction.reason, blocked_by=prediction.blocked_by)
-        elif (failure := reachable(executed, self.state.get(action.object_id),
-                                   self.config)) is not None:
-            outcome = Outcome("kinematic_failure", failure.describe(), segment=failure.segment)
-        if outcome is not None:
-            self.history.append((action, outcome))
-            return outcome
+            return self._record(action, Outcome.of_move(prediction))
+        failure = reachable(executed, self.state.get(action.object_id), self.config)
+        if failure is not None:
+            return self._record(action, Outcome.of_failure(failure))
         return Motion(action, plan=prediction)
 
     def start(self, motion: Motion) -> None:
         self._motion = motion
 
+    def start_reset(self) -> None:
+        self._resetting = True
+
     def step(self) -> Outcome | None:
+        if self._resetting:
+            self._resetting = False
+            return Outcome("done", "foss has no arm to reset")
         if self._motion is None:
             raise RuntimeError("step() without a started motion")
         motion, self._motion = self._motion, None
         result = motion.plan if isinstance(motion.plan, MoveResult) else \
             apply_action(self.state, motion.action, self.config.actions)
         self.state = result.state
-        outcome = Outcome(result.status, result.reason, blocked_by=result.blocked_by)
-        self.history.append((motion.action, outcome))
-        return outcome
-
-    def execute(self, action: Action) -> Outcome:
-        return execute_now(self, action)
-
-    def reset_arm(self) -> Outcome:
-        return Outcome("done", "foss has no arm to reset")
-
-    def true_state(self) -> ShelfState:
-        """The exact state (for the oracle and evaluation; other policies never call it)."""
-        return self.state
-
-    def true_visibility(self) -> float:
-        """Ground-truth visibility (for evaluation only; policies never call this)."""
-        return target_visibility(self.state, self.camera)
+        return self._record(motion.action, Outcome.of_move(result))

@@ -36,11 +36,12 @@ from staxbt.world.state import ShelfState
 NO_MOTION = 1e-3  # m: a push the tool cannot make this long is not made
 
 
-def guarded_move(action: Action, before: ShelfState, result: MoveResult,
+def guarded_move(action: Action, before: ShelfState,
                  config: Config) -> tuple[Action, MoveResult]:
-    """The move the robot makes for ``action`` and its first-order prediction, given the
-    model's ``result`` of ``action`` on ``before``. A refusal (of the model, or of the tool's
-    way in) comes back as a refused result, the state unchanged."""
+    """The move the robot makes for ``action`` on ``before`` and its first-order prediction.
+    A refusal (of the model, or of the tool's way in) comes back as a refused result, the
+    state unchanged."""
+    result = apply_action(before, action, config.actions)
     if not result.moved:
         return action, result
     executed = as_executed(action, before, result)

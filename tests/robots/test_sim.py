@@ -192,8 +192,7 @@ def test_a_push_stops_where_the_tool_meets_an_object_in_front() -> None:
     state = make_state([box("a", (0.06, 0.06, 0.06), (0.0, -0.1, 0.0)),
                         box("f", (0.06, 0.06, 0.06), (0.1, 0.05, 0.0))])
     push = Action("push", "a", dx=0.2)
-    executed, prediction = guarded_move(push, state, apply_action(state, push, CONFIG.actions),
-                                        CONFIG)
+    executed, prediction = guarded_move(push, state, CONFIG)
     # The tool's +x side starts PUSH_GAP short of a's face (x = -0.03), at -0.035, and meets
     # f's face (x = 0.07) after 0.105 m: a, PUSH_GAP ahead of it, has moved 0.100 m.
     assert prediction.status == "stopped" and prediction.blocked_by == "f"

@@ -28,10 +28,8 @@ from scipy.spatial.transform import Rotation
 
 from staxbt.config import Config
 from staxbt.motion.planner import KinematicFailure, MotionPlan, reset_plan
-from staxbt.render.camera import Camera
-from staxbt.render.observation import Observation, observe_state
-from staxbt.render.renderer import target_visibility
-from staxbt.robots.base import Motion, Outcome, execute_now
+from staxbt.render.observation import Observation
+from staxbt.robots.base import KINEMATIC_FAILURE, Motion, Outcome, ShelfRobot
 from staxbt.robots.guarded import guarded_move
 from staxbt.robots.reach import StationPlan, plan_action, stations
 from staxbt.robots.sim.camera import SapienCamera, vulkan_problem
@@ -39,7 +37,7 @@ from staxbt.robots.sim.outcomes import classify
 from staxbt.robots.sim.state import reconstruct, tilt
 from staxbt.robots.sim.world import ShelfWorld, SimError
 from staxbt.world.action import Action
-from staxbt.world.first_order import MoveResult, apply_action
+from staxbt.world.first_order import MoveResult
 from staxbt.world.scene import Scene
 from staxbt.world.state import ShelfState
 
@@ -94,7 +92,7 @@ class _Reset:
     step: int = 0
 
 
-class SimRobot:
+class SimRobot(ShelfRobot):
     """The SAPIEN shelf with the :class:`~staxbt.robots.base.Robot` interface.
 
     ``fail_plans`` injects faults: the next that many plans that the first-order model accepts
@@ -105,8 +103,7 @@ class SimRobot:
 
     def __init__(self, config: Config, scene: Scene, *, renderer: Renderer | None = None,
                  fail_plans: int = 0) -> None:
-        self.config = config
-        self.camera = Camera.from_config(config.camera)
+        super().__init__(config, scene)
         # None: the configured one ([sim] renderer, which --renderer sets).
         self.renderer = _check_renderer(config.sim.renderer if renderer is None else renderer)
         self.fail_plans = fail_plans
@@ -120,10 +117,7 @@ class SimRobot:
                                if self.renderer == "sapien" else None)
         self._place_arm(self.station, self.q)
         self.world.settle(config.sim.settle_time)
-        self.state: ShelfState = scene.state
-        self.state = self._read_state()
-        self._toppled = self._tilted()
-        self.history: list[tuple[Action, Outcome]] = []
+        self.state, self._toppled = self._read_state()
         # Per executed action, from plan() to its outcome (statistics only, never decisions):
         self.action_wall_s: list[float] = []  # wall-clock seconds
         self.action_cpu_s: list[float] = []  # this process's CPU seconds
@@ -137,26 +131,22 @@ class SimRobot:
         true state by the project's ray caster."""
         if self._sapien_camera is not None:
             return self._sapien_camera.observe(self.state)
-        return observe_state(self.state, self.camera)
+        return super().observe()
 
     def plan(self, action: Action) -> Motion | Outcome:
         """Predict, then plan the arm's motion; a refusal or kinematic failure is an Outcome."""
         started = (time.perf_counter(), time.process_time())
-        executed, prediction = guarded_move(
-            action, self.state, apply_action(self.state, action, self.config.actions),
-            self.config)
+        executed, prediction = guarded_move(action, self.state, self.config)
         if not prediction.moved:
-            return self._record(action, Outcome("refused", prediction.reason,
-                                                blocked_by=prediction.blocked_by))
+            return self._record(action, Outcome.of_move(prediction))
         if self.fail_plans > 0:
             self.fail_plans -= 1
-            return self._record(action, Outcome("kinematic_failure", "kinematic failure in "
+            return self._record(action, Outcome(KINEMATIC_FAILURE, "kinematic failure in "
                                                 "transit: injected fault", segment="transit"))
         obj = self.state.get(action.object_id)
         result = plan_action(executed, obj, self.config, self.station, self.q)
         if isinstance(result, KinematicFailure):
-            return self._record(action, Outcome("kinematic_failure", result.describe(),
-                                                segment=result.segment))
+            return self._record(action, Outcome.of_failure(result))
         track = self._track(result)
         run = _Execution(action, executed, self.state, prediction, result.station, result.plan,
                          track, started=started)
@@ -196,8 +186,7 @@ class SimRobot:
         self.world.settle(self.config.sim.settle_time)
         self.station, self.q = run.station, run.plan.final_q
         self.sim_time += run.track.times[-1] + self.config.sim.settle_time
-        self.state = self._read_state()
-        tilted = self._tilted()
+        self.state, tilted = self._read_state()
         tilts = {oid: angle for oid, angle in tilted.items() if oid not in self._toppled}
         self._toppled = tilted
         outcome = classify(run.action, run.before, run.prediction, self.state, tilts, run.lost,
@@ -206,10 +195,6 @@ class SimRobot:
         self.action_cpu_s.append(time.process_time() - run.started[1])
         return self._record(run.requested, outcome)
 
-    def execute(self, action: Action) -> Outcome:
-        """Plan, start and step ``action`` to its outcome."""
-        return execute_now(self, action)
-
     def start_reset(self) -> None:
         """Begin moving the arm home (out of the shelf, then in joint space); step() runs it."""
         if self._run is not None:
@@ -217,22 +202,7 @@ class SimRobot:
         home = reset_plan(self.q, self.stations.arms[self.station], self.config)
         self._run = _Reset(home, self._track(StationPlan(self.station, home)))
 
-    def reset_arm(self) -> Outcome:
-        """Move the arm home, all at once (start_reset() and step() until it is there)."""
-        self.start_reset()
-        while (outcome := self.step()) is None:
-            pass
-        return outcome
-
     # --- ground truth (evaluation and the oracle only) -----------------------------------
-
-    def true_state(self) -> ShelfState:
-        """The state rebuilt from the physics after the last step (module docstring)."""
-        return self.state
-
-    def true_visibility(self) -> float:
-        """Ground-truth visibility of the target (evaluation only)."""
-        return target_visibility(self.state, self.camera)
 
     def holding(self) -> str | None:
         """The object attached to the suction cup now (None between actions)."""
@@ -246,20 +216,15 @@ class SimRobot:
 
     # --- internals -----------------------------------------------------------------------
 
-    def _record(self, action: Action, outcome: Outcome) -> Outcome:
-        self.history.append((action, outcome))
-        return outcome
-
-    def _read_state(self) -> ShelfState:
+    def _read_state(self) -> tuple[ShelfState, dict[str, float]]:
+        """The state rebuilt from the physics, and the objects tilted more than
+        ``SimConfig.topple_angle`` now, with how much (rad)."""
         poses = self.world.poses()
         bounds = {oid: self.world.bounds(oid) for oid in poses}
-        return reconstruct(self.state, self._objects, poses, bounds)
-
-    def _tilted(self) -> dict[str, float]:
-        """Objects tilted more than ``SimConfig.topple_angle`` now, and by how much (rad)."""
-        angles = {oid: tilt(p) for oid, p in self.world.poses().items()}
         limit = math.radians(self.config.sim.topple_angle)
-        return {oid: a for oid, a in angles.items() if a > limit}
+        angles = {oid: tilt(p) for oid, p in poses.items()}
+        return (reconstruct(self.state, self._objects, poses, bounds),
+                {oid: a for oid, a in angles.items() if a > limit})
 
     def _place_arm(self, station: int, q: np.ndarray) -> None:
         arm = self.stations.arms[station]
