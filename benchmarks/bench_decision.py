@@ -25,7 +25,7 @@ from staxbt.perception.belief import perceive  # noqa: E402
 from staxbt.policies import make_policy  # noqa: E402
 from staxbt.render.camera import Camera  # noqa: E402
 from staxbt.render.observation import observe_state  # noqa: E402
-from staxbt.render.renderer import target_visibility  # noqa: E402
+from staxbt.render.renderer import visibility_for  # noqa: E402
 from staxbt.world.generate import generate_scenes  # noqa: E402
 
 POLICIES = ("darss", "mctsss:k=2,m=500")
@@ -50,7 +50,7 @@ def main() -> None:
     table = {p: [] for p in POLICIES}
     for n in counts:
         scenes = generate_scenes(n, args.scenes, 11, DEFAULT,
-                                 lambda s: target_visibility(s, camera))
+                                 visibility_for(DEFAULT))
         observations = [observe_state(s.state, camera) for s in scenes]
         for policy in POLICIES:
             times = [decision_seconds(policy, o, camera) for o in observations]

@@ -28,7 +28,7 @@ from staxbt.perception.objects import estimate_objects  # noqa: E402
 from staxbt.perception.occupancy import occupancy_model  # noqa: E402
 from staxbt.render.camera import Camera  # noqa: E402
 from staxbt.render.observation import observe_state  # noqa: E402
-from staxbt.render.renderer import target_visibility  # noqa: E402
+from staxbt.render.renderer import visibility_for  # noqa: E402
 from staxbt.world.generate import generate_scenes  # noqa: E402
 
 CAMERA = Camera.from_config(DEFAULT.camera)
@@ -44,7 +44,7 @@ def _median_ms(fn, repeat: int = 5) -> float:
 
 
 def speed(n: int = 16, count: int = 30) -> None:
-    scenes = generate_scenes(n, count, 100, DEFAULT, lambda s: target_visibility(s, CAMERA))
+    scenes = generate_scenes(n, count, 100, DEFAULT, visibility_for(DEFAULT))
     model = occupancy_model(DEFAULT, CAMERA)
     occ, est, gen, per, n_actions = [], [], [], [], []
     for scene in scenes:
@@ -69,7 +69,7 @@ def speed(n: int = 16, count: int = 30) -> None:
 def errors(count: int = 40) -> None:
     rows = []
     for n in (6, 10, 16):
-        scenes = generate_scenes(n, count, 200, DEFAULT, lambda s: target_visibility(s, CAMERA))
+        scenes = generate_scenes(n, count, 200, DEFAULT, visibility_for(DEFAULT))
         for scene in scenes:
             state = scene.state
             obs = observe_state(state, CAMERA)

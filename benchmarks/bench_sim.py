@@ -31,7 +31,7 @@ from staxbt.config import DEFAULT, Config
 from staxbt.episode import EpisodeResult, run_episode
 from staxbt.policies.base import make_policy
 from staxbt.render.camera import Camera
-from staxbt.render.renderer import target_visibility
+from staxbt.render.renderer import visibility_for
 from staxbt.robots.foss import FossRobot
 from staxbt.robots.sim import SimRobot
 from staxbt.world.generate import generate_scenes
@@ -164,9 +164,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="shelf floor height above the ground (m)")
     args = parser.parse_args(argv)
     config = DEFAULT.with_overrides(sim={"shelf_elevation": args.elevation})
-    camera = Camera.from_config(config.camera)
     scenes = generate_scenes(args.objects, args.trials, args.seed, config,
-                             lambda state: target_visibility(state, camera))
+                             visibility_for(config))
     jobs = [(name, config, scene) for scene in scenes for name in ROBOTS]
     start = time.perf_counter()
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []

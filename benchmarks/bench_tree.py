@@ -21,8 +21,7 @@ one_core()
 from staxbt.bt.trial import run_tree_trial  # noqa: E402
 from staxbt.config import DEFAULT  # noqa: E402
 from staxbt.episode import run_trial  # noqa: E402
-from staxbt.render.camera import Camera  # noqa: E402
-from staxbt.render.renderer import target_visibility  # noqa: E402
+from staxbt.render.renderer import visibility_for  # noqa: E402
 from staxbt.robots.foss import FossRobot  # noqa: E402
 from staxbt.world.generate import generate_scenes  # noqa: E402
 
@@ -33,9 +32,7 @@ def main() -> None:
     parser.add_argument("--objects", type=int, default=10)
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
-    camera = Camera.from_config(DEFAULT.camera)
-    scenes = generate_scenes(args.objects, args.scenes, 7, DEFAULT,
-                             lambda s: target_visibility(s, camera))
+    scenes = generate_scenes(args.objects, args.scenes, 7, DEFAULT, visibility_for(DEFAULT))
     horizon = DEFAULT.horizon(args.objects)
     runner_s, tree_s, steps = [], [], 0
     for _ in range(args.rounds):  # alternate to share any drift of the machine

@@ -31,8 +31,7 @@ from staxbt.cli import CliError, add_config_argument, load_config, register_bad_
 from staxbt.config import Config
 from staxbt.episode import run_trial
 from staxbt.policies.base import PolicyError, parse_spec
-from staxbt.render.camera import Camera
-from staxbt.render.renderer import target_visibility
+from staxbt.render.renderer import visibility_for
 from staxbt.world.generate import generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scenes
 
@@ -69,9 +68,7 @@ _WORKER: dict = {}
 def _init_worker(config: Config, seed: int, scenes: dict[int, list[Scene]] | None) -> None:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
-    camera = Camera.from_config(config.camera)
-    _WORKER.update(config=config, seed=seed, scenes=scenes,
-                   visibility=lambda state: target_visibility(state, camera))
+    _WORKER.update(config=config, seed=seed, scenes=scenes, visibility=visibility_for(config))
 
 
 def _scene(n: int, index: int) -> Scene:

@@ -25,6 +25,16 @@ class CliError(ValueError):
 BAD_INPUT_ERRORS: tuple[type[Exception], ...] = (CliError, ConfigError, SceneError)
 
 
+MAX_OBJECTS = 60  # the most objects a generated shelf may be asked for
+
+
+def check_objects(n: int) -> int:
+    """``n`` as an --objects value, or a CliError saying why not."""
+    if not 1 <= n <= MAX_OBJECTS:
+        raise CliError(f"--objects must lie in 1..{MAX_OBJECTS}, got {n}")
+    return n
+
+
 def register_bad_input(*errors: type[Exception]) -> None:
     """Let higher layers (tree loading, ...) declare their errors as bad input."""
     global BAD_INPUT_ERRORS

@@ -19,11 +19,18 @@ from pathlib import Path
 
 from staxbt.bt.loader import TreeLoadError
 from staxbt.bt.trial import DEFAULT_TREE, StepReport, run_tree_trial
-from staxbt.cli import CliError, add_config_argument, load_config, register_bad_input, run_cli
+from staxbt.cli import (
+    CliError,
+    add_config_argument,
+    check_objects,
+    load_config,
+    register_bad_input,
+    run_cli,
+)
 from staxbt.config import Config
 from staxbt.policies.base import PolicyError, parse_spec
+from staxbt.render.renderer import visibility_for
 from staxbt.robots import ROBOTS, RobotUnavailableError, make_robot
-from staxbt.scene import visibility_for
 from staxbt.world.generate import GenerationError, generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scene
 
@@ -59,10 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _scene(args: argparse.Namespace, config: Config) -> Scene:
     if args.scene is not None:
         return load_scene(args.scene, args.index, config.shelf)
-    if not 1 <= args.objects <= 60:
-        raise CliError(f"--objects must lie in 1..60, got {args.objects}")
-    return generate_scene(args.objects, scene_seed(args.objects, args.seed, 0), config,
-                          visibility_for(config))
+    n = check_objects(args.objects)
+    return generate_scene(n, scene_seed(n, args.seed, 0), config, visibility_for(config))
 
 
 def _robot_options(args: argparse.Namespace, config: Config) -> Config:

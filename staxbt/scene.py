@@ -15,25 +15,18 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from staxbt.cli import CliError, add_config_argument, load_config, run_cli
+from staxbt.cli import CliError, add_config_argument, check_objects, load_config, run_cli
 from staxbt.config import Config
 from staxbt.render.camera import Camera
 from staxbt.render.images import depth_to_rgb, save_png, segmentation_to_rgb, side_by_side
-from staxbt.render.renderer import render_state, target_visibility
+from staxbt.render.renderer import render_state, target_visibility, visibility_for
 from staxbt.world.generate import GenerationError, generate_scenes
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene, load_scene, load_scenes, save_scenes
 
 
-def visibility_for(config: Config):
-    """The renderer's visibility, as the generator wants it."""
-    camera = Camera.from_config(config.camera)
-    return lambda state: target_visibility(state, camera)
-
-
 def _generate(args: argparse.Namespace, config: Config) -> int:
-    if not 1 <= args.objects <= 60:
-        raise CliError(f"--objects must lie in 1..60, got {args.objects}")
+    check_objects(args.objects)
     if args.count < 1:
         raise CliError(f"--count must be at least 1, got {args.count}")
     try:

@@ -33,13 +33,10 @@ def make_state(objects, target=None, support=None, config: Config = DEFAULT) -> 
 @lru_cache(maxsize=32)
 def generated(n: int, count: int, seed: int) -> tuple:
     """A cached set of generated scenes (tests share them instead of regenerating)."""
-    from staxbt.render.camera import Camera
-    from staxbt.render.renderer import target_visibility
+    from staxbt.render.renderer import visibility_for
     from staxbt.world.generate import generate_scenes
 
-    camera = Camera.from_config(DEFAULT.camera)
-    return tuple(generate_scenes(n, count, seed, DEFAULT,
-                                 lambda s: target_visibility(s, camera)))
+    return tuple(generate_scenes(n, count, seed, DEFAULT, visibility_for(DEFAULT)))
 
 
 def observe(state):

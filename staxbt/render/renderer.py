@@ -7,13 +7,13 @@ visible target pixels over the pixels of the target rendered alone on the empty 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from staxbt.config import ShelfConfig
+from staxbt.config import Config, ShelfConfig
 from staxbt.render.camera import Camera
 from staxbt.render.raycast import FACE_SIDE, Hit, cast_prism, image_window, shelf_interior
 from staxbt.world.objects import ShelfObject
@@ -143,6 +143,13 @@ def target_visibility(state: ShelfState, camera: Camera) -> float:
             nearest = np.minimum(nearest, hit.depth)
     visible = alone & (target.depth < nearest)
     return float(visible.sum()) / total
+
+
+def visibility_for(config: Config) -> Callable[[ShelfState], float]:
+    """Target visibility from the configured camera, as a function of the state (what the
+    scene generator wants)."""
+    camera = Camera.from_config(config.camera)
+    return lambda state: target_visibility(state, camera)
 
 
 def _windows_meet(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
