@@ -34,6 +34,8 @@ class ConfigError(ValueError):
 
 
 Range = tuple[float, float]
+# What may draw sim's frames: the project's ray caster, or SAPIEN's camera (needs Vulkan).
+RENDERERS = ("project", "sapien")
 
 
 @dataclass(frozen=True)
@@ -415,8 +417,9 @@ def validate(config: Config, source: str = "config") -> None:
     for name in ("timestep", "step_chunk", "base_speed", "suction_force", "suction_break",
                  "done_tolerance", "knock_distance", "topple_angle"):
         positive("sim", name)
-    if config.sim.renderer not in ("project", "sapien"):
-        fail("[sim] renderer", f"must be 'project' or 'sapien', got {config.sim.renderer!r}")
+    if config.sim.renderer not in RENDERERS:
+        fail("[sim] renderer", f"must be one of {', '.join(RENDERERS)}, got "
+             f"{config.sim.renderer!r}")
     if not config.sim.base_stations:
         fail("[sim] base_stations", "needs at least one station")
     for name in ("object_friction", "shelf_friction", "tool_friction"):

@@ -19,7 +19,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from staxbt.actions.overlay import belief_overlay
-from staxbt.bt.recorder import Recording, RecordingError, decode_image, read_recording
+from staxbt.bt.recorder import (
+    Recording,
+    RecordingError,
+    action_from_json,
+    decode_image,
+    read_recording,
+)
 from staxbt.bt.trial import run_tree_trial
 from staxbt.cli import CliError, register_bad_input, run_cli
 from staxbt.config import Config
@@ -28,7 +34,6 @@ from staxbt.render.camera import Camera
 from staxbt.render.images import save_png
 from staxbt.render.observation import Observation
 from staxbt.robots import make_robot
-from staxbt.world.action import Action
 from staxbt.world.scene import parse_scene
 
 register_bad_input(RecordingError)
@@ -129,7 +134,7 @@ def export(rec: Recording, out: Path) -> int:
         if k >= len(obs):
             break
         belief = perceive(obs[k], config, belief)
-        chosen = _action(step.get("action_detail"))
+        chosen = action_from_json(step.get("action_detail"))
         name = f"step_{step['step']:02d}.png"
         save_png(belief_overlay(belief, [], chosen=chosen if chosen and belief.has(
             chosen.object_id) else None), out / name)
@@ -141,14 +146,6 @@ def export(rec: Recording, out: Path) -> int:
     (out / "index.html").write_text(_html(rec, pages))
     print(f"wrote {len(pages)} picture(s) and index.html to {out}")
     return 0
-
-
-def _action(d: dict | None) -> Action | None:
-    if not d:
-        return None
-    return Action(d["kind"], d["object_id"], dx=d["dx"], dy=d["dy"], dz=d["dz"],
-                  support=d["support"], lift_z=d["lift_z"], place_z=d["place_z"],
-                  q=tuple(d["q"]), columns=tuple(d["columns"]) if d["columns"] else None)
 
 
 def _html(rec: Recording, pages: list) -> str:

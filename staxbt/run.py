@@ -27,7 +27,7 @@ from staxbt.cli import (
     register_bad_input,
     run_cli,
 )
-from staxbt.config import Config
+from staxbt.config import RENDERERS, Config
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
 from staxbt.robots import ROBOTS, RobotUnavailableError, make_robot
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_argument(parser)
     parser.add_argument("--robot", choices=ROBOTS, default=DEFAULT_ROBOT,
                         help=f"which robot (default {DEFAULT_ROBOT})")
-    parser.add_argument("--renderer", choices=("project", "sapien"),
+    parser.add_argument("--renderer", choices=RENDERERS,
                         help="sim: what draws the camera frames (default [sim] renderer: the "
                         "project's ray caster; 'sapien' needs a Vulkan device)")
     parser.add_argument("--reach", action="store_true",

@@ -39,6 +39,7 @@ from PIL import Image
 from staxbt.bt.loader import LoadedTree
 from staxbt.perception.belief import Belief
 from staxbt.render.observation import Observation
+from staxbt.robots.base import Outcome
 from staxbt.world.action import Action
 
 PROFILE = "staxbt"
@@ -70,6 +71,20 @@ def action_json(action: Action | None) -> dict | None:
             "lift_z": action.lift_z, "place_z": action.place_z, "q": list(action.q),
             "columns": list(action.columns) if action.columns else None,
             "text": action.describe()}
+
+
+def action_from_json(d: dict | None) -> Action | None:
+    """The action :func:`action_json` wrote."""
+    if not d:
+        return None
+    return Action(d["kind"], d["object_id"], dx=d["dx"], dy=d["dy"], dz=d["dz"],
+                  support=d["support"], lift_z=d["lift_z"], place_z=d["place_z"],
+                  q=tuple(d["q"]), columns=tuple(d["columns"]) if d["columns"] else None)
+
+
+def outcome_details_json(outcome: Outcome) -> list[list[str]]:
+    """An outcome's (object id, finding) pairs, as JSON."""
+    return [[str(k), str(v)] for k, v in outcome.details]
 
 
 def summary(value: Any) -> Any:
@@ -198,8 +213,7 @@ class Recorder:
             self.write("/robot/outcome", {"action": action_json(action),
                                           "status": outcome.status, "reason": outcome.reason,
                                           "segment": outcome.segment,
-                                          "details": [[str(k), str(v)]
-                                                      for k, v in outcome.details]})
+                                          "details": outcome_details_json(outcome)})
         elif event == "motion":
             self.write("/motion/plan", {"action": action_json(value.action),
                                         "duration": value.duration,

@@ -17,7 +17,7 @@ from py_trees.common import Access, Status
 from staxbt.bt.context import TrialContext
 from staxbt.bt.loader import LoadedTree, load_tree
 from staxbt.bt.nodes import staxbt_registry
-from staxbt.bt.recorder import Recorder, action_json
+from staxbt.bt.recorder import Recorder, action_json, outcome_details_json
 from staxbt.config import Config
 from staxbt.robots.base import Robot
 from staxbt.world.scene import Scene, dumps
@@ -180,5 +180,5 @@ def _step_record(report: StepReport, action, outcome) -> dict:
               "wall_s": report.wall_s, "action_detail": action_json(action)}
     if outcome is not None:
         record["outcome_reason"] = outcome.reason
-        record["outcome_details"] = [[str(k), str(v)] for k, v in outcome.details]
+        record["outcome_details"] = outcome_details_json(outcome)
     return record

@@ -21,12 +21,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from staxbt.config import Config
+from staxbt.config import RENDERERS, Config
 from staxbt.motion.planner import KinematicFailure, MotionPlan, reset_plan
 from staxbt.render.observation import Observation
 from staxbt.robots.base import KINEMATIC_FAILURE, Motion, Outcome, ShelfRobot
@@ -41,7 +40,6 @@ from staxbt.world.first_order import MoveResult
 from staxbt.world.scene import Scene
 from staxbt.world.state import ShelfState
 
-Renderer = Literal["project", "sapien"]
 GRIP_TOLERANCE = 0.005  # m: the cup grips a top face this close below it
 
 
@@ -101,7 +99,7 @@ class SimRobot(ShelfRobot):
 
     name = "sim"
 
-    def __init__(self, config: Config, scene: Scene, *, renderer: Renderer | None = None,
+    def __init__(self, config: Config, scene: Scene, *, renderer: str | None = None,
                  fail_plans: int = 0) -> None:
         super().__init__(config, scene)
         # None: the configured one ([sim] renderer, which --renderer sets).
@@ -326,8 +324,8 @@ def _check_renderer(renderer: str) -> str:
     """The project's ray caster always works; SAPIEN's camera needs a Vulkan device."""
     if renderer == "project":
         return renderer
-    if renderer != "sapien":
-        raise SimError(f"unknown renderer {renderer!r}: choose 'project' or 'sapien'")
+    if renderer not in RENDERERS:
+        raise SimError(f"unknown renderer {renderer!r}: choose one of {', '.join(RENDERERS)}")
     problem = vulkan_problem()
     if problem is not None:
         raise SimError(f"renderer 'sapien' needs a Vulkan device: {problem}; use "
