@@ -14,9 +14,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from staxbt.bt.cli import main_check, main_model
+from staxbt.bt.cli import main_check, main_model, main_table
 from staxbt.bt.nodes import staxbt_registry
-from staxbt.bt.registry import node_table_markdown
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -34,8 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return main_check(args.file, registry)
     if args.command == "model":
         return main_model(registry, args.out or "-")
-    print(node_table_markdown(registry, include_builtin=False))
-    return 0
+    return main_table(registry, "-", include_builtin=False)
 
 
 if __name__ == "__main__":

@@ -65,7 +65,8 @@ def main_model(registry: NodeRegistry, out: str | Path | TextIO, *,
 
 
 def main_table(registry: NodeRegistry, out: str | Path | TextIO, *,
-               stdout: TextIO | None = None, stderr: TextIO | None = None) -> int:
+               include_builtin: bool = True, stdout: TextIO | None = None,
+               stderr: TextIO | None = None) -> int:
     """Write the Markdown node table to a file path, ``"-"`` (stdout) or a stream."""
-    text = node_table_markdown(registry)
+    text = node_table_markdown(registry, include_builtin=include_builtin)
     return _write(text, out, "node table", stdout or sys.stdout, stderr or sys.stderr)
