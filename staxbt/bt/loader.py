@@ -54,6 +54,8 @@ from py_trees.common import Access
 
 from staxbt.bt.decorators import SubTree
 from staxbt.bt.ports import (
+    PORT_NAME_PATTERN,
+    RESERVED_ATTRIBUTES,
     Binding,
     KeyRef,
     Literal,
@@ -61,6 +63,7 @@ from staxbt.bt.ports import (
     PortValueError,
     bind_attributes,
     check_key,
+    parse_bool,
     parse_reference,
 )
 from staxbt.bt.registry import NodeModel, NodeRegistry
@@ -72,7 +75,6 @@ SCRIPT_ATTRIBUTES = frozenset({"_skipIf", "_successIf", "_failureIf", "_while", 
 # BT.CPP's explicit notation, <Action ID="Grasp"/>, names the type in the ID attribute.
 EXPLICIT_TAGS = frozenset({"Action", "Condition", "Control", "Decorator"})
 _SUBTREE_OWN_ATTRIBUTES = frozenset({"ID", "name", "_autoremap"})
-_PORT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 TEXT_LABEL = "<string>"
 
 
@@ -310,7 +312,7 @@ def _type_name(element: XmlElement) -> str:
 
 
 def _port_attributes(element: XmlElement) -> dict[str, str]:
-    return {k: v for k, v in element.attrs.items() if k not in ("name", "ID")}
+    return {k: v for k, v in element.attrs.items() if k not in RESERVED_ATTRIBUTES}
 
 
 class _NodeChecker:
@@ -403,7 +405,7 @@ class _NodeChecker:
             self._problem(element, "<SubTree> cannot have children",
                           "put the nodes in the referenced BehaviorTree instead")
         autoremap = element.attrs.get("_autoremap", "false")
-        if autoremap.strip().lower() not in ("true", "false", "1", "0"):
+        if parse_bool(autoremap) is None:
             self._problem(element, f'_autoremap="{autoremap}" is not true or false',
                           'write _autoremap="true" or _autoremap="false"')
         for attribute, value in element.attrs.items():
@@ -411,7 +413,7 @@ class _NodeChecker:
                 self._check_remap(element, attribute, value)
 
     def _check_remap(self, element: XmlElement, attribute: str, value: str) -> None:
-        if not _PORT_NAME.fullmatch(attribute):
+        if not PORT_NAME_PATTERN.fullmatch(attribute):
             self._problem(element, f"'{attribute}' is not a valid SubTree port name",
                           "use letters, digits and underscores, starting with a letter")
             return
@@ -531,7 +533,7 @@ class _Planner:
     def _subtree(self, element: XmlElement, scope: _Scope, path: str, tree_id: str) -> _Spec:
         target = element.attrs["ID"]
         namespace = self._new_namespace(scope.namespace, _segment(element))
-        autoremap = element.attrs.get("_autoremap", "false").strip().lower() in ("true", "1")
+        autoremap = bool(parse_bool(element.attrs.get("_autoremap", "false")))
         inner = _Scope(namespace, scope.root_namespace, scope, autoremap=autoremap)
         for attribute, value in element.attrs.items():
             if attribute in _SUBTREE_OWN_ATTRIBUTES:

@@ -38,12 +38,20 @@ PRIMITIVE_TYPES: tuple[str, ...] = ("str", "int", "float", "bool", "any")
 
 # A blackboard key as written inside braces; '@' addresses the root blackboard (BT.CPP 4.5+).
 KEY_PATTERN = re.compile(r"@?[A-Za-z_][A-Za-z0-9_]*")
-_PORT_NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+PORT_NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 _INT_PATTERN = re.compile(r"[+-]?\d+")
 _TRUE_WORDS = ("true", "1")
 _FALSE_WORDS = ("false", "0")
 # Attribute names the XML format reserves on every node.
 RESERVED_ATTRIBUTES = frozenset({"name", "ID"})
+
+
+def parse_bool(text: str) -> bool | None:
+    """An XML boolean (true/false/1/0, any case, spaces around), or None if it is not one."""
+    word = text.strip().lower()
+    if word in _TRUE_WORDS + _FALSE_WORDS:
+        return word in _TRUE_WORDS
+    return None
 
 
 class PortDirection(enum.Enum):
@@ -105,7 +113,7 @@ class Port:
     literal_is_key: bool = False
 
     def __post_init__(self) -> None:
-        if not _PORT_NAME_PATTERN.fullmatch(self.name) or self.name in RESERVED_ATTRIBUTES:
+        if not PORT_NAME_PATTERN.fullmatch(self.name) or self.name in RESERVED_ATTRIBUTES:
             raise PortValueError(
                 f"port name {self.name!r} is not allowed",
                 "use letters, digits and underscores, starting with a letter, and not name/ID",
@@ -166,8 +174,8 @@ class Port:
                 value = math.nan
             if math.isfinite(value):
                 return value
-        if self.type == "bool" and stripped.lower() in _TRUE_WORDS + _FALSE_WORDS:
-            return stripped.lower() in _TRUE_WORDS
+        if self.type == "bool" and parse_bool(stripped) is not None:
+            return parse_bool(stripped)
         if self.type in ("str", "any"):
             return text
         raise PortValueError(
