@@ -32,21 +32,18 @@ class Baseline(PolicyBase):
 
     def scores(self, belief: Belief, actions: list[Action]) -> np.ndarray:
         seg = belief.observation.segmentation
-        objects = seg > 0
-        if belief.observation.target_label is not None:
-            objects &= seg != belief.observation.target_label
-        else:
-            objects &= ~belief.target_mask
+        objects = (seg > 0) & ~belief.target_mask  # the target's pixels are no occluder's
         out = np.empty(len(actions))
         view = View(belief.observation.depth, seg)
         for k, action in enumerate(actions):
             obj = belief.object(action.object_id)
-            others = objects & (seg != obj.label)
             moved = obj.estimate.shifted(action.dx, action.dy, action.dz)
             prediction = predicted_mask(view, obj.label, moved, self.camera)
             overlap = 0
             if prediction is not None:
                 (r0, r1, c0, c1), mask = prediction
-                overlap = int((mask & others[r0:r1, c0:c1]).sum())
+                window = (slice(r0, r1), slice(c0, c1))
+                others = objects[window] & (seg[window] != obj.label)
+                overlap = int((mask & others).sum())
             out[k] = obj.pixels - overlap
         return out
