@@ -1,39 +1,26 @@
 """The policy interface and the registry of policies by name.
 
-A policy ranks the generated actions of a belief, best first; the episode runner and the
-behaviour tree execute the first feasible one. A policy is named in the registry and may take
-parameters, written ``name:key=value,key=value`` (e.g. ``mctsss:k=2,m=500``).
+A policy (a :class:`PolicyBase`) ranks the generated actions of a belief, best first; the
+episode runner and the behaviour tree execute the first feasible one. A policy is named in
+the registry and may take parameters, written ``name:key=value,key=value``
+(e.g. ``mctsss:k=2,m=500``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar
 
 import numpy as np
 
 from staxbt.config import Config
-from staxbt.perception.belief import Belief
 from staxbt.render.camera import Camera
-from staxbt.world.action import Action
 from staxbt.world.state import ShelfState
 
 
 class PolicyError(ValueError):
     """A policy name or parameter is unusable."""
-
-
-class Policy(Protocol):
-    """Ranks actions; ``reset`` starts an episode (a policy may keep state across steps)."""
-
-    name: str
-
-    def rank(self, belief: Belief) -> list[Action]: ...
-
-    def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None: ...
-
-    def preprocess(self, state: ShelfState) -> ShelfState: ...
 
 
 @dataclass
@@ -46,6 +33,9 @@ class PolicyBase:
     name: ClassVar[str] = ""
     PARAMS: ClassVar[dict[str, tuple[type, Any, str]]] = {}  # name -> (type, default, doc)
 
+    def __post_init__(self) -> None:
+        self.reset()  # usable before an episode starts: as after reset(seed=0)
+
     def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None:
         """Start an episode; ``truth`` gives the true state to the policies allowed to read it."""
         self._ties = np.random.default_rng([seed, 7])
@@ -57,8 +47,6 @@ class PolicyBase:
         support), where a learned one never does; a fixed tie order would repeat the same
         useless move forever.
         """
-        if not hasattr(self, "_ties"):
-            self._ties = np.random.default_rng([0, 7])
         return self._ties
 
     def preprocess(self, state: ShelfState) -> ShelfState:

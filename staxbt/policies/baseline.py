@@ -16,7 +16,7 @@ from staxbt.actions.planning import scene_from_belief
 from staxbt.actions.prediction import View, predicted_mask
 from staxbt.perception.belief import Belief
 from staxbt.policies.base import PolicyBase, register
-from staxbt.policies.darss import rank_by
+from staxbt.policies.scoring import rank_by
 from staxbt.world.action import Action
 
 

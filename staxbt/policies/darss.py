@@ -16,37 +16,18 @@ from staxbt.actions.generate import DAR, FULL, NO_DESTACK, NO_STACK, ActionSet, 
 from staxbt.actions.planning import scene_from_belief, scene_from_state
 from staxbt.perception.belief import Belief
 from staxbt.policies.base import PolicyBase, register
+from staxbt.policies.scoring import column_support, prefix_sums, rank_by
 from staxbt.render.renderer import target_visibility
 from staxbt.world.action import Action
 from staxbt.world.first_order import apply_action
 from staxbt.world.state import ShelfState
 
 
-def column_support(prefix: np.ndarray, columns: tuple[int, int] | None) -> float:
-    """sum of P'_t over columns [l, r] from its prefix sums (0 for no columns)."""
-    if columns is None:
-        return 0.0
-    first, last = columns
-    return float(prefix[last + 1] - prefix[first])
-
-
 def support_reduction(belief: Belief, actions: list[Action]) -> np.ndarray:
     """Delta sigma of every action (Eq. 2)."""
-    prefix = np.concatenate([[0.0], np.cumsum(belief.p_target)])
+    prefix = prefix_sums(belief.p_target)
     now = {o.id: column_support(prefix, o.columns) for o in belief.objects}
     return np.array([now[a.object_id] - column_support(prefix, a.columns) for a in actions])
-
-
-def rank_by(actions: list[Action], scores: np.ndarray,
-            rng: np.random.Generator | None = None) -> list[Action]:
-    """Best first. Among equal positive scores a push (one motion) comes before a suction move
-    (four); otherwise equal scores keep the generator's order, or a random one from ``rng``
-    (a tie at zero, no action reducing anything, is then not broken the same way every step).
-    """
-    tie = rng.permutation(len(scores)) if rng is not None else np.arange(len(scores))
-    suction = np.array([a.is_suction for a in actions], bool) & (scores > 1e-9)
-    order = np.lexsort((tie, suction, -np.round(scores, 9)))
-    return [actions[i] for i in order]
 
 
 @register

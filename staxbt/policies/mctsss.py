@@ -42,7 +42,7 @@ from staxbt.actions.planning import scene_from_belief
 from staxbt.perception.belief import Belief
 from staxbt.perception.occupancy import DepthView, OccupancyModel, Tables, occupancy_model
 from staxbt.policies.base import PolicyBase, register
-from staxbt.policies.darss import rank_by
+from staxbt.policies.scoring import column_support, prefix_sums, rank_by
 from staxbt.render.camera import Camera
 from staxbt.render.raycast import cast_prism
 from staxbt.render.renderer import shelf_background
@@ -53,20 +53,15 @@ from staxbt.world.state import ShelfState
 PHANTOM = -1  # segmentation label of the unknown object outcome 3 reveals
 
 
-def prefix_sums(p: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(p)])
-
-
 def outcome_probabilities(prefixes: dict[float, np.ndarray], columns: tuple[int, int] | None,
                           target_ratio: float) -> tuple[float, float, float]:
     """Eqs. 3-5 on the prefix sums of the 1-D distributions P'_j, for an object covering
     ``columns`` (see :func:`prefix_sums`)."""
     if columns is None:
         return 0.0, 1.0, 0.0
-    first, last = columns
 
     def share(prefix: np.ndarray) -> tuple[float, float]:
-        return float(prefix[last + 1] - prefix[first]), float(prefix[-1])
+        return column_support(prefix, columns), float(prefix[-1])
 
     under, total = share(prefixes[target_ratio])
     p1 = under / total if total > 0 else 0.0
@@ -230,7 +225,7 @@ def choose(node: Node, depth: int, rollout: int, u: float, settings: SearchSetti
         weights = []
         for i in options:
             cols = node.columns(node.problem.actions[i].object_id)
-            weights.append(1e-9 + (prefix[cols[1] + 1] - prefix[cols[0]] if cols else 0.0))
+            weights.append(1e-9 + column_support(prefix, cols))
         cum = np.cumsum(weights)
         return options[min(int(np.searchsorted(cum, u * cum[-1], side="right")),
                            len(options) - 1)]
@@ -287,8 +282,8 @@ class Mctsss(PolicyBase):
     def rank(self, belief: Belief) -> list[Action]:
         actions = generate_actions(scene_from_belief(belief), self.config, self.camera)
         model = occupancy_model(self.config, self.camera)
-        rng = np.random.default_rng([getattr(self, "_seed", 0), getattr(self, "_step", 0)])
-        self._step = getattr(self, "_step", 0) + 1
+        rng = np.random.default_rng([self._seed, self._step])
+        self._step += 1
         scores = search_scores(root_node(belief, actions, self.camera, model), self.settings(),
                                rng)
         return rank_by(actions, scores, self.ties())

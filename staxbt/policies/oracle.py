@@ -203,12 +203,13 @@ class Oracle(PolicyBase):
         "depth": (int, None, "deepest plan searched (default [policy] oracle_max_depth)")}
 
     def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None:
+        super().reset(truth, seed)
         self._truth = truth
         self._plan: list[tuple[Action, tuple]] = []
         self._expected: tuple | None = None
 
     def rank(self, belief: Belief) -> list[Action]:
-        if getattr(self, "_truth", None) is None:
+        if self._truth is None:
             raise RuntimeError("the oracle needs the true state: reset(truth=robot.true_state)")
         state = self._truth()
         if not self._plan or state_key(state) != self._expected:
