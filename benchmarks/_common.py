@@ -8,10 +8,16 @@ import time
 from collections.abc import Callable
 
 
-def one_core() -> None:
-    """Run on a single CPU core with single-threaded numerical libraries."""
+def single_threaded() -> None:
+    """Single-threaded numerical libraries: call before numpy is first imported (they read
+    these once, when they load)."""
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+
+
+def one_core() -> None:
+    """Run on a single CPU core with single-threaded numerical libraries."""
+    single_threaded()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 

@@ -25,17 +25,21 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-import numpy as np
+from _common import single_threaded
 
-from staxbt.config import DEFAULT, Config
-from staxbt.episode import EpisodeResult, run_episode
-from staxbt.policies.base import make_policy
-from staxbt.render.camera import Camera
-from staxbt.render.renderer import visibility_for
-from staxbt.robots.foss import FossRobot
-from staxbt.robots.sim import SimRobot
-from staxbt.world.generate import generate_scenes
-from staxbt.world.scene import Scene
+single_threaded()  # before numpy loads; the forked workers inherit it
+
+import numpy as np  # noqa: E402
+
+from staxbt.config import DEFAULT, Config  # noqa: E402
+from staxbt.episode import EpisodeResult, run_episode  # noqa: E402
+from staxbt.policies.base import make_policy  # noqa: E402
+from staxbt.render.camera import Camera  # noqa: E402
+from staxbt.render.renderer import visibility_for  # noqa: E402
+from staxbt.robots.foss import FossRobot  # noqa: E402
+from staxbt.robots.sim import SimRobot  # noqa: E402
+from staxbt.world.generate import generate_scenes  # noqa: E402
+from staxbt.world.scene import Scene  # noqa: E402
 
 ROBOTS = ("foss", "foss+reach", "sim")
 PHYSICAL = ("stopped", "knocked", "toppled", "suction_lost", "off_support")
@@ -94,8 +98,6 @@ def run_trial(args: tuple[str, Config, Scene]) -> Trial:
 
 
 def _init_worker(cores: list[int]) -> None:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
     if hasattr(os, "sched_setaffinity") and cores:
         identity = multiprocessing.current_process()._identity
         index = (identity[0] - 1) if identity else 0

@@ -66,8 +66,6 @@ _WORKER: dict = {}
 
 
 def _init_worker(config: Config, seed: int, scenes: dict[int, list[Scene]] | None) -> None:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
     _WORKER.update(config=config, seed=seed, scenes=scenes, visibility=visibility_for(config))
 
 
