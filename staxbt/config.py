@@ -158,6 +158,15 @@ class ActionConfig:
     lift_clearance: float = 0.01  # gap kept under a carried object above what it passes over
     pull_out_margin: float = 0.02  # a pulled-out object clears the opening by this much
     contact_tolerance: float = 1e-6  # overlaps thinner than this are touching, not colliding
+    push_max_height: float = 0.04  # the blade pushes at min(h/2, this) above the bottom
+
+    def push_height(self, object_height: float) -> float:
+        """Height (m) above an object's bottom at which the blade pushes it."""
+        return min(object_height / 2, self.push_max_height)
+
+    def pull_out_y(self, shelf: ShelfConfig) -> float:
+        """y (m) that a pulled-out object's back clears: the opening plus the margin."""
+        return shelf.depth / 2 + self.pull_out_margin
 
 
 @dataclass(frozen=True)
@@ -402,7 +411,7 @@ def validate(config: Config, source: str = "config") -> None:
         fail("[episode] horizon", "horizons must be at least 1")
     if config.actions.bins < 1:
         fail("[actions] bins", f"must be at least 1, got {config.actions.bins}")
-    for name in ("tool_clearance", "tool_width", "pull_out_margin"):
+    for name in ("tool_clearance", "tool_width", "pull_out_margin", "push_max_height"):
         positive("actions", name)
     if config.policy.mcts_depth < 1 or config.policy.mcts_rollouts < 1:
         fail("[policy] mcts_depth/mcts_rollouts", "must be at least 1")

@@ -134,7 +134,7 @@ class _Generator:
         # What each obstacle certainly occupies: its front edge bounds where it can be.
         self.inner_front = np.array([o.inner.y1 for o in scene.objects]
                                     + [p.y1 for p in scene.obstacles])
-        self.out_y = self.shelf.depth / 2 + self.p.pull_out_margin
+        self.out_y = self.p.pull_out_y(self.shelf)
 
     def _columns(self, o: PlanningObject, dx: float, dy: float,
                  dz: float) -> tuple[int, int] | None:
@@ -178,7 +178,7 @@ class _Generator:
             dx = direction * free
             p = o.outer
             side = p.x0 if direction > 0 else p.x1
-            q = (side, p.centre[1], p.z0 + min(o.height / 2, 0.04))
+            q = (side, p.centre[1], p.z0 + self.p.push_height(o.height))
             out.append(Action("push", o.id, dx=dx, q=q, columns=self._columns(o, dx, 0.0, 0.0)))
         return out
 

@@ -6,10 +6,10 @@ positions. Every path starts and ends at an **entry pose** in front of the openi
 (``approach_distance`` outside it, at the height the tool works at), and the tool enters and
 leaves the shelf along ±y.
 
-A push (the blade beside the object's side face, at ``push_height`` above its bottom, its
-middle level with the middle of the face, but its tip never more than :data:`BACK_FACE_MARGIN`
-behind the object's back face: a blade longer than the object is deep would otherwise reach
-behind it and sweep along whatever stands there, which the first-order model never checks):
+A push (the blade beside the object's side face, at ``ActionConfig.push_height`` above its bottom,
+its middle level with the middle of the face, but its tip never more than :data:`BACK_FACE_MARGIN`
+behind the object's back face: a blade longer than the object is deep would otherwise reach behind
+it and sweep along whatever stands there, which the first-order model never checks):
 
 - approach: from the entry pose to a standoff ``approach_distance`` in front of the insertion
   point;
@@ -51,7 +51,6 @@ SegmentMode = Literal["line", "dwell"]
 Point = tuple[float, float, float]
 
 # TODO(config): move to MotionConfig
-PUSH_MAX_HEIGHT = 0.04  # m: the blade pushes at min(h/2, this) above the object's bottom
 PUSH_GAP = 0.005  # m: the blade is inserted this far from the face it will push
 PUSH_BACKOFF = 0.005  # m: the back off moves the blade this far off the face
 BACK_WALL_CLEARANCE = 0.005  # m: the tool's tip stays this far from the back wall
@@ -93,11 +92,6 @@ def entry_y(config: Config) -> float:
     return config.shelf.depth / 2 + config.motion.approach_distance
 
 
-def push_height(obj: ShelfObject) -> float:
-    """Height (m) above the object's bottom at which the blade pushes it."""
-    return min(obj.height / 2, PUSH_MAX_HEIGHT)
-
-
 def push_path(action: Action, obj: ShelfObject, config: Config,
               tool: BluctionTool = DEFAULT_TOOL) -> list[Segment]:
     """approach, insert, push, back off, retract (see the module docstring)."""
@@ -109,7 +103,8 @@ def push_path(action: Action, obj: ShelfObject, config: Config,
     # Put the push point (on the tool's mid-plane) beside the face, at the push height, half
     # the object's depth along; the TCP follows from the tool's geometry. Then keep the tip
     # off what stands behind the object and off the back wall.
-    point = np.array([face - sign * (tool.half_width + PUSH_GAP), y, bottom + push_height(obj)])
+    height = bottom + config.actions.push_height(obj.height)
+    point = np.array([face - sign * (tool.half_width + PUSH_GAP), y, height])
     tcp = point - tcp_offset_in_shelf(tool.push_point)
     behind_limit = y - obj.size[1] / 2 - BACK_FACE_MARGIN + tool.tip_overhang
     back_limit = -config.shelf.depth / 2 + tool.tip_overhang + BACK_WALL_CLEARANCE
@@ -141,7 +136,7 @@ def suction_path(action: Action, obj: ShelfObject, config: Config) -> list[Segme
     entry = (qx, entry_y(config), above[2])
     lifted = (qx, qy, action.lift_z)
     # Pulled out until the object's back clears the opening; the cup moves with it.
-    out_y = config.shelf.depth / 2 + config.actions.pull_out_margin
+    out_y = config.actions.pull_out_y(config.shelf)
     pulled = (qx, qy + out_y - obj.prism.y0, action.lift_z)
     x1, y1 = qx + action.dx, qy + action.dy
     moved = (x1, pulled[1], action.place_z)

@@ -424,7 +424,7 @@ def _check_indices(q: np.ndarray) -> np.ndarray:
 def _withdraw_segment(q: np.ndarray, arm: FetchArm, config: Config) -> Segment | None:
     """A straight move out of the shelf along +y, if the tool is in it and level."""
     pose = arm.fk(q)
-    inside = pose[1, 3] < config.shelf.depth / 2 + config.actions.pull_out_margin
+    inside = pose[1, 3] < config.actions.pull_out_y(config.shelf)
     level = rotation_angle(pose[:3, :3], WORKING_ROTATION) < math.radians(1.0)
     if not (inside and level):
         return None

@@ -103,7 +103,7 @@ def suction_path(obj: ShelfObject, action: Action, rest_bottom: float, shelf: Sh
     lowered until it meets its support.
     """
     c, h, tw = params.tool_clearance, obj.height, params.tool_width
-    out_y = shelf.depth / 2 + params.pull_out_margin
+    out_y = params.pull_out_y(shelf)
     start = obj.prism
     end = start.shifted(action.dx, action.dy, rest_bottom - start.z0)
     cup0 = (action.q[0], action.q[1])
