@@ -45,6 +45,7 @@ import numpy as np
 from staxbt.config import Config
 from staxbt.motion.tool import DEFAULT_TOOL, BluctionTool, tcp_offset_in_shelf
 from staxbt.world.action import Action
+from staxbt.world.geometry import holds_point
 from staxbt.world.objects import ShelfObject
 
 SegmentMode = Literal["line", "dwell"]
@@ -109,10 +110,10 @@ def push_path(action: Action, obj: ShelfObject, config: Config,
     behind_limit = y - obj.size[1] / 2 - BACK_FACE_MARGIN + tool.tip_overhang
     back_limit = -config.shelf.depth / 2 + tool.tip_overhang + BACK_WALL_CLEARANCE
     tcp[1] = max(tcp[1], behind_limit, back_limit)
-    contact = _point(tcp)
-    standoff = _point(tcp + np.array([0.0, config.motion.approach_distance, 0.0]))
+    contact = as_point(tcp)
+    standoff = as_point(tcp + np.array([0.0, config.motion.approach_distance, 0.0]))
     entry = (contact[0], max(entry_y(config), standoff[1]), contact[2])
-    pushed = _point(tcp + np.array([sign * (abs(action.dx) + PUSH_GAP), 0.0, 0.0]))
+    pushed = as_point(tcp + np.array([sign * (abs(action.dx) + PUSH_GAP), 0.0, 0.0]))
     off = (pushed[0] - sign * PUSH_BACKOFF, pushed[1], pushed[2])
     retreat = (off[0], entry[1], off[2])
     return [
@@ -128,7 +129,7 @@ def suction_path(action: Action, obj: ShelfObject, config: Config) -> list[Segme
     """approach, contact, vacuum on, lift, pull out, translate, push in, lower, vacuum off,
     rise, retract (see the module docstring)."""
     qx, qy = action.q[0], action.q[1]
-    if not _on_top_face(obj, qx, qy):
+    if not holds_point(obj.prism, qx, qy, tol=1e-9):
         raise ValueError(f"the suction cup at ({qx:+.3f}, {qy:+.3f}) misses the top face of "
                          f"{obj.id}")
     grasp = (qx, qy, obj.top)
@@ -159,13 +160,6 @@ def suction_path(action: Action, obj: ShelfObject, config: Config) -> list[Segme
     ]
 
 
-def _on_top_face(obj: ShelfObject, x: float, y: float) -> bool:
-    p = obj.prism
-    if p.circle:
-        cx, cy = p.centre
-        return (x - cx) ** 2 + (y - cy) ** 2 <= p.radius**2 + 1e-12
-    return p.x0 - 1e-9 <= x <= p.x1 + 1e-9 and p.y0 - 1e-9 <= y <= p.y1 + 1e-9
-
-
-def _point(p: np.ndarray) -> Point:
+def as_point(p: np.ndarray | tuple) -> Point:
+    """A position as a plain (x, y, z) tuple of floats."""
     return (float(p[0]), float(p[1]), float(p[2]))

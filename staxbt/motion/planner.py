@@ -38,7 +38,7 @@ from scipy.interpolate import PchipInterpolator
 
 from staxbt.config import DEFAULT, Config
 from staxbt.motion.kinematics import FetchArm, rotation_angle
-from staxbt.motion.path import Segment, entry_y, tool_path
+from staxbt.motion.path import Segment, as_point, entry_y, tool_path
 from staxbt.motion.timing import CartesianLimits, Timing, time_joint_move, time_path
 from staxbt.motion.tool import WORKING_ROTATION, working_pose
 from staxbt.world.action import Action
@@ -271,7 +271,7 @@ def _failure(segment: Segment, reason: str, s: float, position: np.ndarray,
                        config.motion.sample_period)
     index = int(np.searchsorted(timing.positions[:, 0], s - 1e-12))
     where = s / segment.length if segment.length > 0 else 1.0
-    return _PlanError(KinematicFailure(segment.name, reason, index, _point(position)), where)
+    return _PlanError(KinematicFailure(segment.name, reason, index, as_point(position)), where)
 
 
 # --- timing -------------------------------------------------------------------------------
@@ -399,14 +399,14 @@ def _joint_move(name: str, q0: np.ndarray, q1: np.ndarray, arm: FetchArm, config
                              config.motion.sample_period)
     q = timing.positions
     poses = [arm.fk(qk) for qk in q]
-    segment = Segment(name, _point(poses[0][:3, 3]), _point(poses[-1][:3, 3]), vacuum=False)
+    segment = Segment(name, as_point(poses[0][:3, 3]), as_point(poses[-1][:3, 3]), vacuum=False)
     if check_shelf:
         for k in _check_indices(q):
             contact = arm.shelf_contact(q[k])
             if contact is not None:
                 raise _PlanError(KinematicFailure(name, f"{contact[0]} hits the shelf's "
                                                f"{contact[1]}", int(k),
-                                               _point(poses[k][:3, 3])), 0.0)
+                                               as_point(poses[k][:3, 3])), 0.0)
     return _Piece(segment, timing.times, q, np.array([p[:3, 3] for p in poses]),
                   np.array([p[:3, :3] for p in poses]))
 
@@ -428,7 +428,7 @@ def _withdraw_segment(q: np.ndarray, arm: FetchArm, config: Config) -> Segment |
     level = rotation_angle(pose[:3, :3], WORKING_ROTATION) < math.radians(1.0)
     if not (inside and level):
         return None
-    start = _point(pose[:3, 3])
+    start = as_point(pose[:3, 3])
     return Segment("withdraw", start, (start[0], entry_y(config), start[2]), vacuum=False)
 
 
@@ -455,11 +455,6 @@ def _assemble(pieces: list[_Piece]) -> MotionPlan:
     tool = ToolTrajectory(all_times, np.concatenate(positions), np.concatenate(rotations))
     return MotionPlan(tuple(p.segment for p in pieces), joints, tool,
                       tuple(p.speed_scale for p in pieces))
-
-
-def _point(p: np.ndarray | tuple) -> tuple[float, float, float]:
-    return (float(p[0]), float(p[1]), float(p[2]))
-
 
 def _fmt(p: np.ndarray | tuple) -> str:
     return f"({p[0]:+.3f}, {p[1]:+.3f}, {p[2]:+.3f}) m"

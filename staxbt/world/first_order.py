@@ -15,7 +15,7 @@ from typing import Literal
 
 from staxbt.config import ActionConfig, ShelfConfig
 from staxbt.world.action import Action
-from staxbt.world.geometry import Prism, box, collide, free_distance_x, sweep
+from staxbt.world.geometry import Prism, box, collide, free_distance_x, holds_point, sweep
 from staxbt.world.objects import FLOOR, ShelfObject
 from staxbt.world.state import ShelfState, StackRuleError
 
@@ -133,7 +133,7 @@ def _suction(state: ShelfState, obj: ShelfObject, action: Action,
     shelf, tol = state.shelf, params.contact_tolerance
     if action.support != FLOOR and action.support not in state.ids:
         return MoveResult(state, "refused", f"no object {action.support!r} to place onto")
-    if not _on_top_face(obj, action.q[0], action.q[1]):
+    if not holds_point(obj.prism, action.q[0], action.q[1]):
         return MoveResult(state, "refused", f"the suction cup misses the top face of {obj.id}")
     # Lowered until it meets its support: the true top, whatever height the action assumed.
     rest_bottom = 0.0 if action.support == FLOOR else state.get(action.support).top
@@ -157,14 +157,6 @@ def _suction(state: ShelfState, obj: ShelfObject, action: Action,
     except StackRuleError as exc:
         return MoveResult(state, "refused", f"placement breaks a stack rule: {exc}")
     return MoveResult(new_state, "done")
-
-
-def _on_top_face(obj: ShelfObject, x: float, y: float) -> bool:
-    p = obj.prism
-    if p.circle:
-        cx, cy = p.centre
-        return (x - cx) ** 2 + (y - cy) ** 2 <= p.radius**2
-    return p.x0 <= x <= p.x1 and p.y0 <= y <= p.y1
 
 
 def _is_finite(action: Action) -> bool:

@@ -64,6 +64,14 @@ def _rect_point_distance(rect: Prism, px: float, py: float) -> float:
     return math.hypot(dx, dy)
 
 
+def holds_point(p: Prism, x: float, y: float, tol: float = 0.0) -> bool:
+    """Whether the footprint of ``p`` (a circle or a rectangle) holds (x, y), ``tol`` wider."""
+    if p.circle:
+        cx, cy = p.centre
+        return (x - cx) ** 2 + (y - cy) ** 2 <= (p.radius + tol) ** 2
+    return p.x0 - tol <= x <= p.x1 + tol and p.y0 - tol <= y <= p.y1 + tol
+
+
 def footprints_overlap(a: Prism, b: Prism, tol: float) -> bool:
     """Whether the footprints of ``a`` and ``b`` overlap by more than ``tol``."""
     if a.x0 >= b.x1 - tol or b.x0 >= a.x1 - tol or a.y0 >= b.y1 - tol or b.y0 >= a.y1 - tol:
