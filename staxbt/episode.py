@@ -35,11 +35,15 @@ class StepRecord:
 @dataclass
 class EpisodeResult:
     success: bool
-    steps: int
     failure_reason: str = ""
     records: list[StepRecord] = field(default_factory=list)
     initial_visibility: float = 0.0
     final_visibility: float = 0.0
+
+    @property
+    def steps(self) -> int:
+        """Executed actions."""
+        return len(self.records)
 
     @property
     def decision_times(self) -> list[float]:
@@ -80,7 +84,7 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
     threshold = config.episode.visibility_threshold
     start = time.perf_counter()
     belief: Belief = perceive(robot.observe(), config)
-    result = EpisodeResult(False, 0, initial_visibility=belief.visibility)
+    result = EpisodeResult(False, initial_visibility=belief.visibility)
     perceive_s = time.perf_counter() - start
     while belief.visibility < threshold:
         if result.steps >= horizon:
@@ -94,7 +98,6 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
             result.failure_reason = (f"no feasible action among {len(ranked)} ranked"
                                      + (f" (last refusal: {outcome.reason})" if ranked else ""))
             break
-        result.steps += 1
         start = time.perf_counter()
         belief = perceive(robot.observe(), config, belief)
         perceive_s = time.perf_counter() - start
