@@ -77,6 +77,9 @@ class DarDestacked(Dar):
         return destack_all(state, self)
 
 
+DESTACKS_ONLY = ActionSet(push=False, rearrange=False, stack=False)
+
+
 def destack_all(state: ShelfState, policy: PolicyBase) -> ShelfState:
     """Move every stack top to the floor, top down, until no stack or no floor space is left.
 
@@ -85,8 +88,7 @@ def destack_all(state: ShelfState, policy: PolicyBase) -> ShelfState:
     """
     config, camera = policy.config, policy.camera
     while True:
-        actions = [a for a in generate_actions(scene_from_state(state), config, camera)
-                   if a.kind == "destack"]
+        actions = generate_actions(scene_from_state(state), config, camera, DESTACKS_ONLY)
         if not actions:
             return state
         moved = None
