@@ -222,6 +222,7 @@ class FetchArm:
         lo, hi = self.limits.lower, self.limits.upper
         q = np.clip(np.asarray(seed_q, dtype=float), lo, hi)
         best, stalled = math.inf, 0
+        error = None  # the error at q, when the loop ended on it
         for _ in range(max_iterations):
             error = self._pose_error(q, target)
             position_error, angle_error = np.linalg.norm(error[:3]), np.linalg.norm(error[3:])
@@ -235,7 +236,8 @@ class FetchArm:
                 break
             jacobian = self._model.compute_single_link_local_jacobian(self._full(q), self._tcp)
             q = _bounded_step(q, jacobian[:, 1:], error, lo, hi)
-        return q if self._verified(q, target) else None
+            error = None
+        return q if self._verified(q, target, error) else None
 
     def _pose_error(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Body-frame 6-D error [position; rotation vector] from the TCP to ``target``."""
@@ -245,10 +247,13 @@ class FetchArm:
         position = rot.T @ (target[:3, 3] - current[:3, 3])
         return np.concatenate((position, rotation_vector(rot.T @ target[:3, :3])))
 
-    def _verified(self, q: np.ndarray, target: np.ndarray) -> bool:
+    def _verified(self, q: np.ndarray, target: np.ndarray,
+                  error: np.ndarray | None = None) -> bool:
+        """Within the limits and the tolerances (``error``: the pose error at q, if known)."""
         if not self.within_limits(q):
             return False
-        error = self._pose_error(q, target)
+        if error is None:
+            error = self._pose_error(q, target)
         return bool(np.linalg.norm(error[:3]) < IK_POSITION_TOLERANCE
                     and np.linalg.norm(error[3:]) < IK_ANGLE_TOLERANCE)
 
