@@ -11,6 +11,7 @@ Faces are numbered for shading: 0/1 = -x/+x, 2/3 = -y/+y (back/front), 4/5 = -z/
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,17 +38,18 @@ class Hit:
 
 def image_window(prism: Prism, camera: Camera) -> tuple[int, int, int, int] | None:
     """Pixel rows/columns whose centre rays may hit ``prism`` (None: outside the view)."""
-    xs = (prism.x0, prism.x1)
-    ys = (prism.y0, prism.y1)
-    zs = (prism.z0, prism.z1)
-    corners = np.array([(x, y, z) for x in xs for y in ys for z in zs])
-    u, v, depth = camera.project(corners)
-    if np.any(depth <= 1e-9):
+    # Scalar arithmetic on the 8 corners (Camera.project's formulas): this runs for every
+    # object in every state a search expands, where numpy's per-call overhead dominates.
+    px, py, pz = camera.position
+    depths = (py - prism.y0, py - prism.y1)
+    if min(depths) <= 1e-9:
         return (0, camera.height, 0, camera.width)  # straddles the camera plane: test all
-    c0 = max(int(np.floor(u.min() - 0.5)), 0)
-    c1 = min(int(np.ceil(u.max() + 0.5)), camera.width)
-    r0 = max(int(np.floor(v.min() - 0.5)), 0)
-    r1 = min(int(np.ceil(v.max() + 0.5)), camera.height)
+    us = [camera.cx - camera.fx * (x - px) / d for x in (prism.x0, prism.x1) for d in depths]
+    vs = [camera.cy - camera.fy * (z - pz) / d for z in (prism.z0, prism.z1) for d in depths]
+    c0 = max(math.floor(min(us) - 0.5), 0)
+    c1 = min(math.ceil(max(us) + 0.5), camera.width)
+    r0 = max(math.floor(min(vs) - 0.5), 0)
+    r1 = min(math.ceil(max(vs) + 0.5), camera.height)
     if c0 >= c1 or r0 >= r1:
         return None
     return (r0, r1, c0, c1)
