@@ -144,12 +144,12 @@ def _suction(state: ShelfState, obj: ShelfObject, action: Action,
     if headroom > shelf.height + tol:
         return MoveResult(state, "refused", f"the tool needs {headroom:.3f} m of height, above "
                           f"the ceiling at {shelf.height:.2f} m")
-    others = [o for o in state.all_objects() if o.id != obj.id]
+    others = [(o.id, o.prism) for o in state.all_objects() if o.id != obj.id]
     for motion, solid in suction_path(obj, action, rest_bottom, shelf, params):
-        for other in others:
-            if collide(solid, other.prism, tol):
-                return MoveResult(state, "refused", f"{motion}: collides with {other.id}",
-                                  blocked_by=other.id)
+        for oid, prism in others:
+            if collide(solid, prism, tol):
+                return MoveResult(state, "refused", f"{motion}: collides with {oid}",
+                                  blocked_by=oid)
     x, y, _ = obj.position
     try:
         new_state = state.with_moved(obj.id, (x + action.dx, y + action.dy, rest_bottom),
