@@ -32,8 +32,7 @@ from staxbt.config import Config
 from staxbt.perception.belief import Belief
 from staxbt.policies.base import PolicyBase, register
 from staxbt.render.camera import Camera
-from staxbt.render.raycast import cast_prism, image_window
-from staxbt.render.renderer import shelf_background
+from staxbt.render.renderer import occluder_hits, target_alone
 from staxbt.world.action import Action
 from staxbt.world.first_order import apply_action
 from staxbt.world.state import ShelfState
@@ -58,23 +57,13 @@ def state_key(state: ShelfState) -> tuple:
 
 def coverage(state: ShelfState, camera: Camera) -> tuple[int, dict[str, int]]:
     """Target pixel count alone, and per object the bitmask of target pixels it hides."""
-    target = cast_prism(state.target.prism, camera)
+    target = target_alone(state, camera)
     if target is None:
         return 0, {}
-    win = (target.r0, target.r1, target.c0, target.c1)
-    bg, _ = shelf_background(camera, state.shelf)
-    alone = target.depth < bg[win[0]:win[1], win[2]:win[3]]
-    flat = alone.ravel()
+    flat = target.alone.ravel()
     out = {}
-    for obj in state.objects:
-        own = image_window(obj.prism, camera)
-        if own is None or own[0] >= win[1] or win[0] >= own[1] or own[2] >= win[3] \
-                or win[2] >= own[3]:
-            continue
-        hit = cast_prism(obj.prism, camera, window=win)
-        if hit is None:
-            continue
-        hides = ((hit.depth < target.depth).ravel() & flat)[flat]
+    for obj, hit in occluder_hits(state, camera, target.window):
+        hides = ((hit.depth < target.hit.depth).ravel() & flat)[flat]
         if hides.any():
             out[obj.id] = int.from_bytes(np.packbits(hides, bitorder="little").tobytes(),
                                          "little")

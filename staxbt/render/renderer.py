@@ -7,7 +7,7 @@ visible target pixels over the pixels of the target rendered alone on the empty 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -111,37 +111,57 @@ def silhouette(obj: ShelfObject, camera: Camera) -> tuple[tuple[int, int, int, i
     return (hit.r0, hit.r1, hit.c0, hit.c1), np.isfinite(hit.depth)
 
 
+@dataclass(frozen=True)
+class TargetAlone:
+    """The target rendered alone on the empty shelf: its hit, its image window and which
+    pixels of that window show it (visibility's denominator is ``alone.sum()``)."""
+
+    hit: Hit
+    window: tuple[int, int, int, int]
+    alone: np.ndarray
+
+
+def target_alone(state: ShelfState, camera: Camera) -> TargetAlone | None:
+    """The target rendered alone (None when it is out of view)."""
+    hit = cast_prism(state.target.prism, camera)
+    if hit is None:
+        return None
+    bg_depth, _ = shelf_background(camera, state.shelf)
+    window = (hit.r0, hit.r1, hit.c0, hit.c1)
+    return TargetAlone(hit, window, hit.depth < bg_depth[hit.r0:hit.r1, hit.c0:hit.c1])
+
+
+def occluder_hits(state: ShelfState, camera: Camera,
+                  window: tuple[int, int, int, int]) -> Iterator[tuple[ShelfObject, Hit]]:
+    """Each object of ``state`` (not the target) that some ray of ``window`` hits, with its
+    hit inside that window."""
+    for obj in state.objects:
+        own = image_window(obj.prism, camera)
+        if own is None or not _windows_meet(own, window):
+            continue
+        hit = cast_prism(obj.prism, camera, window=window)
+        if hit is not None:
+            yield obj, hit
+
+
 def target_pixel_count(state: ShelfState, camera: Camera) -> int:
     """Pixels of the target rendered alone on the empty shelf (visibility's denominator)."""
-    target = cast_prism(state.target.prism, camera)
-    if target is None:
-        return 0
-    bg_depth, _ = shelf_background(camera, state.shelf)
-    window = (slice(target.r0, target.r1), slice(target.c0, target.c1))
-    return int((target.depth < bg_depth[window]).sum())
+    target = target_alone(state, camera)
+    return 0 if target is None else int(target.alone.sum())
 
 
 def target_visibility(state: ShelfState, camera: Camera) -> float:
     """Fraction of the target's pixels (rendered alone) that the other objects leave visible."""
-    target = cast_prism(state.target.prism, camera)
+    target = target_alone(state, camera)
     if target is None:
         return 0.0
-    window = (slice(target.r0, target.r1), slice(target.c0, target.c1))
-    bg_depth, _ = shelf_background(camera, state.shelf)
-    alone = target.depth < bg_depth[window]
-    total = int(alone.sum())
+    total = int(target.alone.sum())
     if total == 0:
         return 0.0
-    nearest = np.full(target.depth.shape, np.inf)
-    win = (target.r0, target.r1, target.c0, target.c1)
-    for obj in state.objects:
-        own = image_window(obj.prism, camera)
-        if own is None or not _windows_meet(own, win):
-            continue
-        hit = cast_prism(obj.prism, camera, window=win)
-        if hit is not None:
-            nearest = np.minimum(nearest, hit.depth)
-    visible = alone & (target.depth < nearest)
+    nearest = np.full(target.hit.depth.shape, np.inf)
+    for _, hit in occluder_hits(state, camera, target.window):
+        nearest = np.minimum(nearest, hit.depth)
+    visible = target.alone & (target.hit.depth < nearest)
     return float(visible.sum()) / total
 
 
