@@ -54,12 +54,6 @@ class PlanningScene:
     obstacle_ids: tuple[str, ...] = ()
     view: View | None = None  # the observation masks are predicted against
 
-    def get(self, object_id: str) -> PlanningObject:
-        for o in self.objects:
-            if o.id == object_id:
-                return o
-        raise KeyError(object_id)
-
 
 def scene_from_belief(belief: Belief) -> PlanningScene:
     """Estimates of the visible objects; hidden objects are unknown to it."""

@@ -21,6 +21,7 @@ import numpy as np
 from staxbt.config import Config
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
+from staxbt.render.renderer import SHELF_LABEL
 from staxbt.world.geometry import Prism, box, cylinder
 from staxbt.world.objects import FLOOR
 
@@ -69,10 +70,9 @@ class _Segment:
     points: np.ndarray  # (n, 3)
 
 
-def estimate_objects(obs: Observation, config: Config,
-                     exclude: set[int] | None = None) -> list[ObservedObject]:
-    """Estimates for every labelled segment except the target's (and ``exclude``)."""
-    skip = {0} | (exclude or set())
+def estimate_objects(obs: Observation, config: Config) -> list[ObservedObject]:
+    """Estimates for every labelled segment except the shelf's and the target's."""
+    skip = {SHELF_LABEL}
     if obs.target_label is not None:
         skip.add(obs.target_label)
     seg = obs.segmentation

@@ -136,11 +136,6 @@ class OccupancyModel:
     def grid_shape(self) -> tuple[int, int]:
         return (len(self.ys), len(self.xs))
 
-    def pose(self, index: int) -> tuple[float, float]:
-        """Floor position (x, y) of a flattened pose index."""
-        iy, ix = divmod(index, len(self.xs))
-        return (float(self.xs[ix]), float(self.ys[iy]))
-
     # --- precomputation -------------------------------------------------------------------
 
     def _chords(self, gx: np.ndarray, gy: np.ndarray) -> _Entries:

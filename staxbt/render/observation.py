@@ -35,10 +35,6 @@ class Observation:
     target_label: int | None = None
     target_pixels_alone: int | None = None
 
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.depth.shape
-
 
 def observe_state(state: ShelfState, camera: Camera) -> Observation:
     """Render a simulated observation of ``state``."""

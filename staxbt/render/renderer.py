@@ -19,7 +19,7 @@ from staxbt.render.raycast import FACE_SIDE, Hit, cast_prism, image_window, shel
 from staxbt.world.objects import ShelfObject
 from staxbt.world.state import ShelfState
 
-SHELF_LABEL = 0
+SHELF_LABEL = 0  # segmentation label of the shelf (and of anything not an object)
 _FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1],
                           [0, 0, 0]], dtype=float)
 LIGHT = np.array([0.25, 1.0, 0.7]) / np.linalg.norm([0.25, 1.0, 0.7])
@@ -75,7 +75,7 @@ def render(objects: Sequence[ShelfObject], labels: Sequence[int], camera: Camera
     """Z-buffer the exact ray hits of ``objects`` over the empty shelf."""
     bg_depth, bg_rgb = shelf_background(camera, shelf)
     depth = bg_depth.copy()
-    seg = np.zeros(depth.shape, np.int32)
+    seg = np.full(depth.shape, SHELF_LABEL, np.int32)
     rgb = bg_rgb.copy() if with_rgb else None
     for obj, label in zip(objects, labels, strict=True):
         hit = cast_prism(obj.prism, camera)
