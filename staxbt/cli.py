@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from staxbt.config import DEFAULT, Config, ConfigError
+from staxbt.world.generate import GenerationError
 from staxbt.world.scene import SceneError
 
 EXIT_BAD_INPUT = 2
@@ -22,7 +23,8 @@ class CliError(ValueError):
     """A command-line argument is unusable."""
 
 
-BAD_INPUT_ERRORS: tuple[type[Exception], ...] = (CliError, ConfigError, SceneError)
+BAD_INPUT_ERRORS: tuple[type[Exception], ...] = (CliError, ConfigError, SceneError,
+                                                 GenerationError)
 
 
 MAX_OBJECTS = 60  # the most objects a generated shelf may be asked for

@@ -31,10 +31,10 @@ from staxbt.config import RENDERERS, Config
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
 from staxbt.robots import ROBOTS, RobotUnavailableError, make_robot
-from staxbt.world.generate import GenerationError, generate_scene, scene_seed
+from staxbt.world.generate import generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scene
 
-register_bad_input(TreeLoadError, PolicyError, RobotUnavailableError, GenerationError)
+register_bad_input(TreeLoadError, PolicyError, RobotUnavailableError)
 DEFAULT_ROBOT = "sim"
 EXIT_FAILED = 1
 

@@ -20,7 +20,7 @@ from staxbt.config import Config
 from staxbt.render.camera import Camera
 from staxbt.render.images import depth_to_rgb, save_png, segmentation_to_rgb, side_by_side
 from staxbt.render.renderer import render_state, target_visibility, visibility_for
-from staxbt.world.generate import GenerationError, generate_scenes
+from staxbt.world.generate import generate_scenes
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene, load_scene, load_scenes, save_scenes
 
@@ -29,11 +29,8 @@ def _generate(args: argparse.Namespace, config: Config) -> int:
     check_objects(args.objects)
     if args.count < 1:
         raise CliError(f"--count must be at least 1, got {args.count}")
-    try:
-        scenes = generate_scenes(args.objects, args.count, args.seed, config,
-                                 visibility_for(config))
-    except GenerationError as exc:
-        raise CliError(str(exc)) from None
+    scenes = generate_scenes(args.objects, args.count, args.seed, config,
+                             visibility_for(config))
     save_scenes(args.out, scenes)
     print(f"wrote {len(scenes)} scene(s) with {args.objects} objects to {args.out}")
     return 0
