@@ -36,6 +36,8 @@ class ConfigError(ValueError):
 Range = tuple[float, float]
 # What may draw sim's frames: the project's ray caster, or SAPIEN's camera (needs Vulkan).
 RENDERERS = ("project", "sapien")
+# Depth-camera models a simulated robot applies to its frames (staxbt.render.sensor).
+SENSOR_MODELS = ("ideal", "carmine", "l515")
 
 
 @dataclass(frozen=True)
@@ -81,6 +83,33 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+class SensorConfig:
+    """What the simulated depth camera gets wrong (staxbt.render.sensor; sources in README).
+
+    ``model`` "ideal" returns the renderer's exact frames (the paper's tables); "carmine" is
+    the Fetch head camera (structured light, 16UC1 millimetres, 0 = no return) and "l515" the
+    paper's RealSense L515 (lidar). The numbers below belong to those two models.
+    """
+
+    model: str = "ideal"
+    # carmine: sigma_z = a + b (z - z0)^2 m (Nguyen, Izadi & Lovell 2012)
+    carmine_axial: tuple[float, float, float] = (0.0012, 0.0019, 0.4)
+    carmine_lateral_px: float = 0.8  # sigma_L at normal incidence (Nguyen 2012), pixels
+    carmine_baseline: float = 0.075  # m, projector to IR camera (shadows beside near edges)
+    carmine_edge_dropout: float = 0.5  # chance a pixel on a depth edge returns nothing
+    # l515: sigma_z = c z m, a per-frame bias within +-bias m, mixed pixels on edges
+    l515_noise_per_m: float = 0.0025  # 2.5 mm at 1 m (L515 datasheet: depth noise)
+    l515_bias: float = 0.005  # 5 mm at 1 m (datasheet: depth error)
+    l515_lateral_px: float = 0.5
+    l515_edge_dropout: float = 0.2
+    l515_flying_pixels: float = 0.5  # chance an edge pixel mixes the two depths
+    edge_step: float = 0.015  # m: a depth jump this large between neighbours is an edge
+    quantum: float = 0.001  # m: both deliver 16UC1 millimetres
+    rgb_noise: float = 3.0  # sigma of the per-pixel RGB noise (0-255)
+    rgb_gain: tuple[float, float] = (0.85, 1.15)  # per-frame brightness (auto exposure)
+
+
+@dataclass(frozen=True)
 class TargetConfig:
     """The hidden target: a green box resting on the floor."""
 
@@ -89,8 +118,11 @@ class TargetConfig:
     aspect_ratio: float = 1.0  # height : width (1:1 by default; 2 and 4 for the sensitivity study)
     color: tuple[int, int, int] = (30, 180, 60)
     # HSV window that the real-image visibility uses (OpenCV ranges: H 0-179, S and V 0-255).
-    hsv_low: tuple[int, int, int] = (40, 80, 50)
-    hsv_high: tuple[int, int, int] = (85, 255, 255)
+    # OpenCV HSV window around the target's hue (66): wide enough for shading, RGB noise and
+    # exposure, narrow enough that an occluder at the edge of [objects] forbidden_hue stays out.
+    hsv_low: tuple[int, int, int] = (56, 80, 50)
+    hsv_high: tuple[int, int, int] = (76, 255, 255)
+    smallest_patch: int = 4  # px: smaller target-coloured specks are noise
 
     @property
     def height(self) -> float:
@@ -126,6 +158,7 @@ class PerceptionConfig:
     support_tolerance: float = 1.2e-2  # a bottom this close to an object's top rests on it
     occlusion_margin: float = 1e-3  # a neighbour this much nearer occludes
     size_margin: float = 1e-3  # grown onto a fitted cylinder's radius for the outer bound
+    min_valid_depth: float = 0.3  # a frame with fewer pixels returning depth is not usable
 
 
 @dataclass(frozen=True)
@@ -239,6 +272,7 @@ class Config:
 
     shelf: ShelfConfig = field(default_factory=ShelfConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
     target: TargetConfig = field(default_factory=TargetConfig)
     objects: ObjectConfig = field(default_factory=ObjectConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
@@ -436,11 +470,31 @@ def validate(config: Config, source: str = "config") -> None:
         if not 0 <= dynamic <= static:
             fail(f"[sim] {name}", f"must be [static, dynamic] with 0 <= dynamic <= static, "
                  f"got [{static}, {dynamic}]")
+    _validate_sensor(config, fail)
     _validate_camera_sees_shelf(config, fail)
     _validate_target_fits(config, fail)
 
 
 Fail = typing.Callable[..., typing.NoReturn]
+
+
+def _validate_sensor(config: Config, fail: Fail) -> None:
+    sensor = config.sensor
+    if sensor.model not in SENSOR_MODELS:
+        fail("[sensor] model", f"must be one of {', '.join(SENSOR_MODELS)}, got {sensor.model!r}")
+    for name in ("carmine_lateral_px", "carmine_baseline", "l515_noise_per_m", "l515_bias",
+                 "l515_lateral_px", "edge_step", "quantum", "rgb_noise"):
+        value = getattr(sensor, name)
+        if not (value >= 0 and math.isfinite(value)):
+            fail(f"[sensor] {name}", f"must be a number >= 0, got {value}")
+    if not all(v >= 0 and math.isfinite(v) for v in sensor.carmine_axial):
+        fail("[sensor] carmine_axial", f"must be [a, b, z0] >= 0, got {list(sensor.carmine_axial)}")
+    for name in ("carmine_edge_dropout", "l515_edge_dropout", "l515_flying_pixels"):
+        if not 0 <= getattr(sensor, name) <= 1:
+            fail(f"[sensor] {name}", f"must lie in [0, 1], got {getattr(sensor, name)}")
+    lo, hi = sensor.rgb_gain
+    if not 0 < lo <= hi:
+        fail("[sensor] rgb_gain", f"must be [min, max] with 0 < min <= max, got [{lo}, {hi}]")
 
 
 def _validate_camera_sees_shelf(config: Config, fail: Fail) -> None:

@@ -21,6 +21,7 @@ from staxbt.config import Config
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, observe_state
 from staxbt.render.renderer import target_visibility
+from staxbt.render.sensor import Sensor
 from staxbt.world.action import Action
 from staxbt.world.first_order import MoveResult
 from staxbt.world.scene import Scene
@@ -127,12 +128,15 @@ class ShelfRobot:
     def __init__(self, config: Config, scene: Scene) -> None:
         self.config = config
         self.camera = Camera.from_config(config.camera)
+        # The camera model's noise is seeded by the episode's scene: the same trial each run.
+        self.sensor = Sensor(config.sensor, scene.seed or 0)
         self.state: ShelfState = scene.state
         self.history: list[tuple[Action, Outcome]] = []
 
     def observe(self) -> Observation:
-        """An RGB-D frame of the true state, drawn by the project's ray caster."""
-        return observe_state(self.state, self.camera)
+        """An RGB-D frame of the true state, drawn by the project's ray caster, as the
+        configured camera model delivers it."""
+        return self.sensor.apply(observe_state(self.state, self.camera))
 
     def execute(self, action: Action) -> Outcome:
         """Plan, start and step ``action`` to its outcome."""

@@ -128,7 +128,7 @@ class SimRobot(ShelfRobot):
         """An RGB-D frame: of the physics by SAPIEN's camera (renderer "sapien"), else of the
         true state by the project's ray caster."""
         if self._sapien_camera is not None:
-            return self._sapien_camera.observe(self.state)
+            return self.sensor.apply(self._sapien_camera.observe(self.state))
         return super().observe()
 
     def plan(self, action: Action) -> Motion | Outcome:
