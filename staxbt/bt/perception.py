@@ -19,6 +19,7 @@ from py_trees.common import Status
 from staxbt.bt.context import TrialContext
 from staxbt.bt.ports import NodeKind, PortBehaviour, inout_port, input_port, output_port
 from staxbt.perception.belief import perceive
+from staxbt.perception.depth import NoUsableDepthError
 
 
 class Perceive(PortBehaviour):
@@ -35,7 +36,11 @@ class Perceive(PortBehaviour):
     def update(self) -> Status:
         start = time.perf_counter()
         previous = self.get_optional("belief")
-        belief = perceive(self.context.robot.observe(), self.context.config, previous)
+        try:
+            belief = perceive(self.context.robot.observe(), self.context.config, previous)
+        except NoUsableDepthError as exc:  # the tree decides what to do about a blind frame
+            self.feedback_message = str(exc)
+            return Status.FAILURE
         self.set_output("belief", belief)
         self.context.notify("belief", belief)
         self.feedback_message = (f"visibility {belief.visibility:.2f}, "

@@ -3,6 +3,11 @@
 :func:`perceive` turns one observation (and the previous belief) into a :class:`Belief`: the
 visible objects' estimates, the target's visible pixels and visibility, the occupancy
 distributions of every aspect ratio and their history P'_t = min(P_t, P'_{t-1}).
+
+A frame from a real camera (a sensor model, 16UC1 millimetres, holes) is first restored
+(:mod:`staxbt.perception.depth`); the belief keeps the restored frame, so every policy reads
+metres everywhere. A frame with too little depth raises
+:class:`~staxbt.perception.depth.NoUsableDepthError`.
 """
 
 from __future__ import annotations
@@ -13,9 +18,10 @@ from types import MappingProxyType
 import numpy as np
 
 from staxbt.config import Config
+from staxbt.perception.depth import needs_restoring, restore
 from staxbt.perception.objects import ObservedObject, estimate_objects
 from staxbt.perception.occupancy import Occupancy, history, occupancy_model
-from staxbt.perception.visibility import target_mask, visibility
+from staxbt.perception.visibility import target_mask, target_segments, visibility
 from staxbt.render.observation import Observation
 
 
@@ -24,7 +30,7 @@ class Belief:
     """Everything a policy may know at one step (never the true state)."""
 
     step: int
-    observation: Observation
+    observation: Observation  # the frame perception used (restored when it came noisy)
     objects: tuple[ObservedObject, ...]
     target_mask: np.ndarray
     visibility: float
@@ -54,20 +60,22 @@ class Belief:
 
 def perceive(observation: Observation, config: Config, previous: Belief | None = None) -> Belief:
     """The belief after ``observation``; ``previous`` carries the occupancy history."""
-    objects = tuple(estimate_objects(observation, config))
-    mask = target_mask(observation, config.target)
-    model = occupancy_model(config, observation.camera)
-    occupancy = model.compute(observation.depth, [o.inner for o in objects], mask)
+    noisy = needs_restoring(observation, config)
+    frame = restore(observation, config).observation if noisy else observation
+    mask = target_mask(frame, config.target)
+    objects = tuple(estimate_objects(frame, config, target_segments(frame, mask)))
+    model = occupancy_model(config, frame.camera)
+    occupancy = model.compute(frame.depth, [o.inner for o in objects], mask)
     ratio = config.target.aspect_ratio
-    pixels_alone = observation.target_pixels_alone
+    pixels_alone = frame.target_pixels_alone
     if pixels_alone is None and mask.any():
         pixels_alone = _expected_pixels(model, occupancy[ratio], ratio)
     hist = {r: history(previous.history[r] if previous else None, occ.p1d)
             for r, occ in occupancy.items()}
-    return Belief(step=previous.step + 1 if previous else 0, observation=observation,
+    return Belief(step=previous.step + 1 if previous else 0, observation=frame,
                   objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
-                  occupancy=MappingProxyType(occupancy), history=MappingProxyType(hist),
-                  target_ratio=ratio)
+                  occupancy=MappingProxyType(occupancy),
+                  history=MappingProxyType(hist), target_ratio=ratio)
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:

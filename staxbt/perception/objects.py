@@ -70,9 +70,14 @@ class _Segment:
     points: np.ndarray  # (n, 3)
 
 
-def estimate_objects(obs: Observation, config: Config) -> list[ObservedObject]:
-    """Estimates for every labelled segment except the shelf's and the target's."""
-    skip = {SHELF_LABEL}
+def estimate_objects(obs: Observation, config: Config,
+                     target: set[int] | None = None) -> list[ObservedObject]:
+    """Estimates for every labelled segment except the shelf's and the target's.
+
+    ``target`` names the target's segments when the frame does not (by colour, on real
+    frames); by default only ``obs.target_label`` is skipped.
+    """
+    skip = {SHELF_LABEL} | (target or set())
     if obs.target_label is not None:
         skip.add(obs.target_label)
     seg = obs.segmentation
@@ -162,7 +167,10 @@ def _fit(s: _Segment, obs: Observation, config: Config) -> _Fit:
     shape, (cx, cy, r) = _classify(xy, config)
     if shape == "cylinder":
         r = float(np.clip(r, *oc.cylinder_radius))
-        return _Fit("cylinder", cylinder(cx, cy, max(r - grow, grow), 0.0, z_max),
+        # A radius fitted on restored depth may be a few millimetres large: the inner
+        # cylinder keeps clear of what it cannot promise.
+        shrink = grow + (3e-3 if config.sensor.model != "ideal" else 0.0)
+        return _Fit("cylinder", cylinder(cx, cy, max(r - shrink, grow), 0.0, z_max),
                     cylinder(cx, cy, r + grow, 0.0, top_out), cy + r, z_max, top_known, True,
                     (True, True), float(z.min()), occ.bottom, occ.top, pixel, _lowest(s, pixel),
                     occ.below)
@@ -489,6 +497,10 @@ def _support_of(label: int, fits: dict[int, _Fit], cam: Camera, config: Config) 
     h_min = min(oc.cuboid_height[0], oc.cylinder_height[0])
     h_max = max(oc.cuboid_height[1], oc.cylinder_height[1])
     eps, tol = pc.level_tolerance, pc.plane_tolerance
+    if config.sensor.model != "ideal":
+        # A restored top may sit a row low (a top face too thin to fit is missed): the
+        # contact test allows a pixel either way.
+        eps += fit.pixel
     resting, maybe = [], []
     for other, f in fits.items():
         if other == label or fit.top - f.top < h_min - tol:

@@ -28,9 +28,10 @@ import numpy as np
 
 from staxbt.config import Config
 from staxbt.render.camera import Camera
+from staxbt.render.sensor import axial_sigma, depth_error_bound
 from staxbt.world.geometry import Prism
 
-_EPS = 1e-5  # m: ties between observed and target depth count as hidden
+_EPS = 1e-5  # m: ties between observed and target depth count as hidden (exact frames)
 _COLLAPSE_SLACK = 2  # pixels around a visible target that may belong to it
 _COVERAGE = 0.95  # an explaining pose covers this share of the best pose's target pixels
 
@@ -115,6 +116,11 @@ class OccupancyModel:
     def __init__(self, config: Config, camera: Camera) -> None:
         self.config = config
         self.camera = camera
+        # A pose is seen only when the depth says so beyond the sensor's noise: a ray must
+        # reach this much past the pose, or end this much below the target's top.
+        self.eps_depth = _EPS + _depth_margin(config)
+        self.eps_height = _EPS + self.eps_depth * float(np.abs(camera.row_slope(
+            np.array([0, camera.height - 1]))).max())
         t = config.target
         self.width, self.depth = t.width, t.depth
         self.heights = {r: t.width * r for r in config.occupancy.aspect_ratios}
@@ -213,7 +219,7 @@ class OccupancyModel:
             np.arange(depth.shape[0]))[:, None] * depth
         if grown is not None:
             z_obs = np.where(grown, np.inf, z_obs)
-        below = {r: _next_row_below(z_obs, h - _EPS) for r, h in self.heights.items()}
+        below = {r: _next_row_below(z_obs, h - self.eps_height) for r, h in self.heights.items()}
         return DepthView(depth, _suffix_max(depth), z_obs, below, target_mask, grown)
 
     def tables(self, ratio: float, view: DepthView, obstacles: list[Prism]) -> Tables:
@@ -221,7 +227,7 @@ class OccupancyModel:
         e, b = self.entries, self.bands[ratio]
         n_poses = len(self.xs) * len(self.ys)
         seen = _seen_entries(e.col, e.d_in, b, view.suffix_max, view.below[ratio],
-                             slice(None))
+                             slice(None), self.eps_depth)
         bad = np.bincount(e.pose, weights=seen, minlength=n_poses).astype(np.int64)
         hits = sum((self._collides(self._gx, self._gy, self.heights[ratio], [p]).astype(
             np.int64) for p in obstacles), np.zeros(n_poses, np.int64))
@@ -257,7 +263,8 @@ class OccupancyModel:
         e, b = self.entries, self.bands[ratio]
         idx = _gather(self._col_start, self._by_col, cols)
         columns_of = e.col if view.local is None else view.local[e.col]
-        now = _seen_entries(columns_of, e.d_in, b, view.suffix_max, view.below[ratio], idx)
+        now = _seen_entries(columns_of, e.d_in, b, view.suffix_max, view.below[ratio], idx,
+                            self.eps_depth)
         flips = idx[now != parent.seen[idx]]  # usually few: count only what changed
         seen = parent.seen.copy()
         seen[flips] = ~seen[flips]
@@ -288,7 +295,8 @@ class OccupancyModel:
         depth = np.asarray(depth, dtype=np.float64)
         z_obs = self.camera.position[2] + self.camera.row_slope(
             np.arange(depth.shape[0]))[:, None] * depth
-        seen = _seen(e, self._bands(e, h), _suffix_max(depth), z_obs, h, len(xs))
+        seen = _seen(e, self._bands(e, h), _suffix_max(depth), z_obs, h, len(xs),
+                     self.eps_depth, self.eps_height)
         return ~(seen | self._collides(xs, ys, h, obstacles))
 
     def _collides(self, gx: np.ndarray, gy: np.ndarray, h: float,
@@ -339,18 +347,18 @@ class OccupancyModel:
 
 
 def _seen(e: _Entries, b: dict[str, np.ndarray], suffix_max: np.ndarray, z_obs: np.ndarray,
-          h: float, n_poses: int) -> np.ndarray:
+          h: float, n_poses: int, eps_depth: float, eps_height: float) -> np.ndarray:
     """Poses of which some column would show the target."""
-    seen = _seen_entries(e.col, e.d_in, b, suffix_max, _next_row_below(z_obs, h - _EPS),
-                         slice(None))
+    seen = _seen_entries(e.col, e.d_in, b, suffix_max, _next_row_below(z_obs, h - eps_height),
+                         slice(None), eps_depth)
     return np.bincount(e.pose, weights=seen, minlength=n_poses) > 0
 
 
 def _seen_entries(col: np.ndarray, d_in: np.ndarray, b: dict[str, np.ndarray],
-                  suffix_max: np.ndarray, below: np.ndarray, idx) -> np.ndarray:
+                  suffix_max: np.ndarray, below: np.ndarray, idx, eps: float) -> np.ndarray:
     """Entries ``idx`` whose column would show the target at their pose."""
     c = col[idx]
-    seen = suffix_max[b["front"][idx], c] > d_in[idx] + _EPS
+    seen = suffix_max[b["front"][idx], c] > d_in[idx] + eps
     top0, top1 = b["top0"][idx], b["top1"][idx]
     seen |= (top0 <= top1) & (below[top0, c] <= top1)
     return seen
@@ -400,9 +408,28 @@ def _next_row_below(z_obs: np.ndarray, h: float) -> np.ndarray:
     return np.vstack([nxt, np.full((1, z_obs.shape[1]), rows)])
 
 
+def _depth_margin(config: Config) -> float:
+    """The sensor's worst depth error at the back of the shelf: 3 sigma, a quantum, the bias."""
+    sensor = config.sensor
+    if sensor.model == "ideal":
+        return 0.0
+    far = config.camera.position[1] - config.shelf.y_range[0]
+    return float(3 * axial_sigma(sensor, far) + sensor.quantum
+                 + depth_error_bound(sensor, far))
+
+
 def history(previous: np.ndarray | None, current: np.ndarray) -> np.ndarray:
-    """Paper §4: P'_t = min(P_t, P'_{t-1}), with P'_0 = P_0."""
-    return current.copy() if previous is None else np.minimum(current, previous)
+    """Paper §4: P'_t = min(P_t, P'_{t-1}), with P'_0 = P_0.
+
+    A frame that contradicts the history outright (their minimum leaves no column possible)
+    restarts it from that frame instead of zeroing it for the rest of the episode: the frame
+    or the history is wrong, and only the frame is evidence of now. (A frame with no usable
+    depth never reaches here.)
+    """
+    if previous is None:
+        return current.copy()
+    merged = np.minimum(current, previous)
+    return merged if merged.any() or not current.any() else current.copy()
 
 
 @lru_cache(maxsize=4)

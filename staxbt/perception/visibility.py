@@ -8,37 +8,47 @@ mean silhouette size of the target poses that explain the visible pixels.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from staxbt.config import TargetConfig
 from staxbt.render.observation import Observation
 
 
-def rgb_to_hsv(rgb: np.ndarray) -> np.ndarray:
-    """uint8 RGB (..., 3) to HSV in OpenCV's ranges: H 0-179, S and V 0-255."""
-    c = rgb.astype(np.float64) / 255.0
-    r, g, b = c[..., 0], c[..., 1], c[..., 2]
-    v = c.max(axis=-1)
-    spread = v - c.min(axis=-1)
-    s = np.where(v > 0, spread / np.where(v > 0, v, 1), 0.0)
-    safe = np.where(spread > 0, spread, 1.0)
-    h = np.where(v == r, (g - b) / safe % 6, np.where(v == g, (b - r) / safe + 2,
-                                                       (r - g) / safe + 4))
-    h = np.where(spread > 0, h * 30.0, 0.0)  # 60 degrees per sector, halved for OpenCV
-    return np.stack([h, s * 255.0, v * 255.0], axis=-1)
-
-
 def hsv_mask(rgb: np.ndarray, low: tuple[int, int, int], high: tuple[int, int, int]) -> np.ndarray:
-    """Pixels whose HSV lies inside [low, high] (inclusive, OpenCV ranges)."""
-    hsv = rgb_to_hsv(rgb)
-    return np.all((hsv >= np.asarray(low)) & (hsv <= np.asarray(high)), axis=-1)
+    """Pixels whose HSV (OpenCV's ranges: H 0-179, S and V 0-255) lies in [low, high]."""
+    hsv = cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2HSV)
+    return cv2.inRange(hsv, np.asarray(low, np.uint8), np.asarray(high, np.uint8)) > 0
+
+
+def _without_specks(mask: np.ndarray, smallest: int) -> np.ndarray:
+    """The mask less its connected pieces under ``smallest`` pixels (noise, not the target)."""
+    if smallest <= 1 or not mask.any():
+        return mask
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= smallest
+    return keep[labels]
 
 
 def target_mask(obs: Observation, target: TargetConfig) -> np.ndarray:
     """Visible target pixels: the segment in simulation, the HSV window otherwise."""
     if obs.target_label is not None:
         return obs.segmentation == obs.target_label
-    return hsv_mask(obs.rgb, target.hsv_low, target.hsv_high)
+    return _without_specks(hsv_mask(obs.rgb, target.hsv_low, target.hsv_high),
+                           target.smallest_patch)
+
+
+def target_segments(obs: Observation, mask: np.ndarray) -> set[int]:
+    """Labels of the segments that are mostly target-coloured (the target, not an object)."""
+    if obs.target_label is not None:
+        return {obs.target_label}
+    if not mask.any():
+        return set()
+    seg = obs.segmentation.ravel()
+    total = np.bincount(seg)
+    green = np.bincount(seg[mask.ravel()], minlength=len(total))
+    return {int(label) for label in np.flatnonzero(green * 2 > np.maximum(total, 1))}
 
 
 def visibility(mask: np.ndarray, pixels_alone: float | None) -> float:
