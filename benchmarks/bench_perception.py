@@ -1,6 +1,7 @@
 """Perception and action generation: speed at 320x240 with 16 objects, estimation error.
 
-    python benchmarks/bench_perception.py
+    python benchmarks/bench_perception.py                  # exact frames
+    python benchmarks/bench_perception.py --sensor carmine # the Fetch head camera's frames
 
 Goals (one core): occupancy for all three aspect ratios <= 20 ms, action generation <= 20 ms.
 The error of the object estimates is measured against the true scenes.
@@ -29,9 +30,17 @@ from staxbt.perception.occupancy import occupancy_model  # noqa: E402
 from staxbt.render.camera import Camera  # noqa: E402
 from staxbt.render.observation import observe_state  # noqa: E402
 from staxbt.render.renderer import visibility_for  # noqa: E402
+from staxbt.render.sensor import Sensor  # noqa: E402
 from staxbt.world.generate import generate_scenes  # noqa: E402
 
 CAMERA = Camera.from_config(DEFAULT.camera)
+SENSOR = sys.argv[sys.argv.index("--sensor") + 1] if "--sensor" in sys.argv else "ideal"
+CONFIG = DEFAULT.with_overrides(sensor={"model": SENSOR})
+
+
+def _frame(scene):
+    """The scene's frame as the chosen camera model delivers it."""
+    return Sensor(CONFIG.sensor, scene.seed).apply(observe_state(scene.state, CAMERA))
 
 
 def _median_ms(fn, repeat: int = 5) -> float:
@@ -45,25 +54,28 @@ def _median_ms(fn, repeat: int = 5) -> float:
 
 def speed(n: int = 16, count: int = 30) -> None:
     scenes = generate_scenes(n, count, 100, DEFAULT, visibility_for(DEFAULT))
-    model = occupancy_model(DEFAULT, CAMERA)
     occ, est, gen, per, n_actions = [], [], [], [], []
+    model = occupancy_model(CONFIG, CAMERA)
     for scene in scenes:
-        obs = observe_state(scene.state, CAMERA)
-        objects = estimate_objects(obs, DEFAULT)
+        raw = _frame(scene)
+        obs = perceive(raw, CONFIG).observation  # restored when the frame is noisy
+        objects = estimate_objects(obs, CONFIG)
         inner = [o.inner for o in objects]
-        est.append(_median_ms(lambda obs=obs: estimate_objects(obs, DEFAULT)))
+        est.append(_median_ms(lambda obs=obs: estimate_objects(obs, CONFIG)))
         occ.append(_median_ms(lambda obs=obs, inner=inner: model.compute(obs.depth, inner)))
-        belief = perceive(obs, DEFAULT)
+        belief = perceive(raw, CONFIG)
         planning = scene_from_belief(belief)
-        gen.append(_median_ms(lambda p=planning: generate_actions(p, DEFAULT, CAMERA)))
-        per.append(_median_ms(lambda obs=obs: perceive(obs, DEFAULT)))
-        n_actions.append(len(generate_actions(planning, DEFAULT, CAMERA)))
-    print(f"320x240, {n} objects, {count} scenes, one core (median per scene, then mean):")
+        gen.append(_median_ms(lambda p=planning: generate_actions(p, CONFIG, CAMERA)))
+        per.append(_median_ms(lambda raw=raw: perceive(raw, CONFIG)))
+        n_actions.append(len(generate_actions(planning, CONFIG, CAMERA)))
+    print(f"320x240, {n} objects, {count} scenes, sensor {SENSOR}, one core "
+          "(median per scene, then mean):")
     print(f"  occupancy, 3 aspect ratios : {np.mean(occ):6.2f} ms  ({1000 / np.mean(occ):5.0f}/s)")
     print(f"  action generation          : {np.mean(gen):6.2f} ms  ({1000 / np.mean(gen):5.0f}/s)"
           f"  ({np.mean(n_actions):.0f} actions)")
     print(f"  object estimation          : {np.mean(est):6.2f} ms")
-    print(f"  whole belief update        : {np.mean(per):6.2f} ms")
+    print(f"  whole belief update        : {np.mean(per):6.2f} ms  (restoring the depth "
+          "first when the frame is noisy)")
 
 
 def errors(count: int = 40) -> None:
@@ -72,8 +84,9 @@ def errors(count: int = 40) -> None:
         scenes = generate_scenes(n, count, 200, DEFAULT, visibility_for(DEFAULT))
         for scene in scenes:
             state = scene.state
-            obs = observe_state(state, CAMERA)
-            for e in estimate_objects(obs, DEFAULT):
+            belief = perceive(_frame(scene), CONFIG)
+            obs = observe_state(state, CAMERA)  # the labels' names
+            for e in belief.objects:
                 truth = state.get(e.id)
                 p = truth.prism
                 support = e.support if not isinstance(e.support, int) else obs.labels[e.support]

@@ -3,6 +3,12 @@
     python -m staxbt.bench --preset table1 --workers 2 --out runs/table1
     python -m staxbt.bench --policies darss,baseline --objects 6,10 --trials 20 --out runs/x
     python -m staxbt.bench --policies darss --scenes scenes.jsonl --out runs/y
+    python -m staxbt.bench --preset noise --workers 2 --out runs/noise
+
+A policy may name the depth camera its frames come from, ``POLICY@SENSOR`` (``darss@carmine``:
+the ``[sensor] model`` of staxbt.render.sensor); without one the config's is used. Under a
+sensor model success is the robot's own verdict, from its estimated visibility; the table adds
+the success rate against the simulator's exact visibility and how often the two disagree.
 
 Every (policy, object count, scene index) episode is one row of ``DIR/trials.csv``, appended
 as soon as it finishes; restarted with the same arguments the benchmark skips the rows already
@@ -22,13 +28,13 @@ import os
 import sys
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from staxbt.cli import CliError, add_config_argument, load_config, register_bad_input, run_cli
-from staxbt.config import Config
+from staxbt.config import SENSOR_MODELS, Config
 from staxbt.episode import run_trial
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
@@ -39,13 +45,16 @@ register_bad_input(PolicyError)
 
 COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps",
            "mean_decision_s", "failure_reason", "final_visibility", "refused_attempts",
-           "max_decision_s", "wall_s"]
+           "max_decision_s", "true_success", "true_final_visibility", "wall_s"]
 
 PRESETS = {
     "table1": {"policies": "darss,baseline,oracle,mctsss:k=2,m=500",
                "objects": "6,8,10,12,14,16", "trials": 100},
     "table2": {"policies": "dar,dar-destacked,darss-no-destack,darss-no-stack,darss",
                "objects": "6,8,10,12,14,16,20", "trials": 100},
+    "noise": {"policies": ",".join(f"{p}@{s}" for p in ("darss", "mctsss:k=2,m=500")
+                                   for s in SENSOR_MODELS),
+              "objects": "6,10,16", "trials": 100},
 }
 
 
@@ -77,10 +86,20 @@ def _scene(n: int, index: int) -> Scene:
     return generate_scene(n, seed, _WORKER["config"], _WORKER["visibility"])
 
 
+def with_sensor(policy: str, config: Config) -> tuple[str, Config]:
+    """``darss@carmine`` -> ("darss", the config with that sensor model)."""
+    spec, _, sensor = policy.partition("@")
+    if not sensor:
+        return spec, config
+    return spec, replace(config, sensor=replace(config.sensor, model=sensor))
+
+
 def _run(job: Job) -> dict:
     start = time.perf_counter()
     scene = _scene(job.n_objects, job.index)
-    result = run_trial(scene, job.policy, _WORKER["config"])
+    # The scene is the same for every sensor: generated from the config without it.
+    policy, config = with_sensor(job.policy, _WORKER["config"])
+    result = run_trial(scene, policy, config)
     times = result.decision_times
     return {"policy": job.policy, "n_objects": job.n_objects, "scene_index": job.index,
             "scene_seed": "" if scene.seed is None else scene.seed,
@@ -90,6 +109,9 @@ def _run(job: Job) -> dict:
             "final_visibility": f"{result.final_visibility:.4f}",
             "refused_attempts": sum(r.infeasible for r in result.records),
             "max_decision_s": f"{max(times, default=0.0):.5f}",
+            "true_success": "" if result.true_success is None else int(result.true_success),
+            "true_final_visibility": "" if result.true_final_visibility is None
+            else f"{result.true_final_visibility:.4f}",
             "wall_s": f"{time.perf_counter() - start:.3f}"}
 
 
@@ -200,8 +222,22 @@ def summarise(rows: list[dict], policies: list[str], objects: list[int]) -> dict
             q1, med, q3 = (np.percentile(wins, [25, 50, 75]) if wins else (np.nan,) * 3)
             out[(p, n)] = {"trials": len(cell), "sr": 100.0 * len(wins) / len(cell),
                            "median": med, "q1": q1, "q3": q3,
-                           "decision_s": float(np.mean(times))}
+                           "decision_s": float(np.mean(times)), **_verdicts(cell)}
     return out
+
+
+def _verdicts(cell: list[dict]) -> dict:
+    """True success rate, false successes and missed successes (%), where the truth is known."""
+    scored = [r for r in cell if r.get("true_success") not in (None, "")]
+    if not scored:
+        return {}
+    said = [int(r["success"]) for r in scored]
+    truth = [int(r["true_success"]) for r in scored]
+    n = len(scored)
+    pairs = list(zip(said, truth, strict=True))
+    return {"true_sr": 100.0 * sum(truth) / n,
+            "false_success": 100.0 * sum(s and not t for s, t in pairs) / n,
+            "missed_success": 100.0 * sum(t and not s for s, t in pairs) / n}
 
 
 def _num(x: float) -> str:
@@ -218,10 +254,18 @@ def table_markdown(summary: dict, policies: list[str], objects: list[int]) -> st
                  for c in cells]
         secs = [f"{1000 * c['decision_s']:.0f} ms" if c else "" for c in cells]
         lines.append(f"| {p} | SR | " + " | ".join(sr) + " |")
+        if any(c and "true_sr" in c for c in cells):
+            true = [f"{c['true_sr']:.0f}%" if c and "true_sr" in c else "" for c in cells]
+            wrong = [f"{c['false_success']:.0f}% / {c['missed_success']:.0f}%"
+                     if c and "true_sr" in c else "" for c in cells]
+            lines.append("|  | True SR | " + " | ".join(true) + " |")
+            lines.append("|  | False / missed | " + " | ".join(wrong) + " |")
         lines.append("|  | Steps | " + " | ".join(steps) + " |")
         lines.append("|  | Decision | " + " | ".join(secs) + " |")
     trials = sorted({c["trials"] for c in summary.values()})
-    note = (f"\nSR: success rate; Steps: median (first – third quartile) over successful "
+    note = (f"\nSR: success rate (the robot's verdict); True SR: against the simulator's exact "
+            f"visibility; False / missed: episodes it called a success that were not, and "
+            f"the reverse; Steps: median (first – third quartile) over successful "
             f"episodes; Decision: mean perception + ranking time per step. Trials per cell: "
             f"{', '.join(map(str, trials))}.\n")
     return "\n".join(lines) + "\n" + note
@@ -269,6 +313,15 @@ def split_policies(text: str) -> list[str]:
         else:
             out.append(item)
     return out
+
+
+def _policy_name(text: str) -> str:
+    """The canonical ``POLICY[@SENSOR]`` name, or one clear error."""
+    spec, at, sensor = text.partition("@")
+    if at and sensor not in SENSOR_MODELS:
+        raise CliError(f"--policies: {text!r}: unknown sensor model {sensor!r} (known: "
+                       f"{', '.join(SENSOR_MODELS)})")
+    return str(parse_spec(spec)) + (f"@{sensor}" if at else "")
 
 
 def _int_list(text: str, name: str) -> list[int]:
@@ -319,7 +372,7 @@ def _main(args: argparse.Namespace) -> int:
     objects_text = args.objects or preset.get("objects")
     if not policies_text or not objects_text:
         raise CliError("give --preset, or both --policies and --objects")
-    policies = [str(parse_spec(p)) for p in split_policies(policies_text)]
+    policies = [_policy_name(p) for p in split_policies(policies_text)]
     objects = _int_list(objects_text, "objects")
     trials = args.trials or preset.get("trials", 100)
     if trials < 1 or args.workers < 1:

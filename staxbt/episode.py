@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 
 from staxbt.config import Config
 from staxbt.perception.belief import Belief, perceive
+from staxbt.perception.depth import NoUsableDepthError
 from staxbt.policies.base import PolicyBase, PolicySpec, make_policy
 from staxbt.render.camera import Camera
 from staxbt.robots.base import Outcome, Robot
@@ -34,11 +35,20 @@ class StepRecord:
 
 @dataclass
 class EpisodeResult:
+    """How an episode ended.
+
+    ``success`` is the robot's own verdict, from the estimated visibility (what a real robot
+    decides on); ``true_success`` scores the same end against the simulator's exact
+    visibility (None without a simulator). On exact frames the two agree.
+    """
+
     success: bool
     failure_reason: str = ""
     records: list[StepRecord] = field(default_factory=list)
     initial_visibility: float = 0.0
     final_visibility: float = 0.0
+    true_final_visibility: float | None = None
+    true_success: bool | None = None
 
     @property
     def steps(self) -> int:
@@ -83,7 +93,10 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
     policy.reset(truth=truth, seed=seed)
     threshold = config.episode.visibility_threshold
     start = time.perf_counter()
-    belief: Belief = perceive(robot.observe(), config)
+    try:
+        belief: Belief = perceive(robot.observe(), config)
+    except NoUsableDepthError as exc:
+        return _scored(robot, EpisodeResult(False, failure_reason=str(exc)), threshold)
     result = EpisodeResult(False, initial_visibility=belief.visibility)
     perceive_s = time.perf_counter() - start
     while belief.visibility < threshold:
@@ -99,12 +112,27 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
                                      + (f" (last refusal: {outcome.reason})" if ranked else ""))
             break
         start = time.perf_counter()
-        belief = perceive(robot.observe(), config, belief)
+        try:
+            belief = perceive(robot.observe(), config, belief)
+        except NoUsableDepthError as exc:
+            result.records.append(StepRecord(action, outcome, belief.visibility, decision,
+                                             len(ranked), refused))
+            result.failure_reason = str(exc)
+            return _scored(robot, result, threshold)
         perceive_s = time.perf_counter() - start
         result.records.append(StepRecord(action, outcome, belief.visibility, decision,
                                          len(ranked), refused))
     result.success = belief.visibility >= threshold
     result.final_visibility = belief.visibility
+    return _scored(robot, result, threshold)
+
+
+def _scored(robot: Robot, result: EpisodeResult, threshold: float) -> EpisodeResult:
+    """The result with its end scored against the simulator's exact visibility, if any."""
+    true_visibility = getattr(robot, "true_visibility", None)
+    if true_visibility is not None:
+        result.true_final_visibility = true_visibility()
+        result.true_success = result.true_final_visibility >= threshold
     return result
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from staxbt.config import DEFAULT
 from staxbt.perception.belief import perceive
-from staxbt.perception.visibility import hsv_mask, rgb_to_hsv, target_mask
+from staxbt.perception.visibility import hsv_mask, target_mask
 from staxbt.render.camera import Camera
 from staxbt.render.renderer import target_visibility
 
@@ -18,12 +18,12 @@ from helpers import box, generated, make_state, observe, target_at
 CAMERA = Camera.from_config(DEFAULT.camera)
 
 
-def test_hsv_matches_opencv_conventions():
-    rgb = np.array([[[255, 0, 0], [0, 255, 0], [0, 0, 255], [128, 128, 128]]], np.uint8)
-    hsv = rgb_to_hsv(rgb)[0]
-    assert hsv[:, 0] == pytest.approx([0, 60, 120, 0])  # H in 0-179
-    assert hsv[:, 1] == pytest.approx([255, 255, 255, 0])
-    assert hsv[3, 2] == pytest.approx(128)
+def test_hsv_window_takes_opencv_ranges():
+    """H in 0-179: the target's green (hue 66) is in the window, red, blue and grey are not."""
+    rgb = np.array([[DEFAULT.target.color, [255, 0, 0], [0, 0, 255], [128, 128, 128]]],
+                   np.uint8)
+    assert hsv_mask(rgb, DEFAULT.target.hsv_low, DEFAULT.target.hsv_high).tolist() == [
+        [True, False, False, False]]
 
 
 def test_hsv_threshold_finds_the_target_and_nothing_else():
