@@ -159,6 +159,11 @@ class PerceptionConfig:
     occlusion_margin: float = 1e-3  # a neighbour this much nearer occludes
     size_margin: float = 1e-3  # grown onto a fitted cylinder's radius for the outer bound
     min_valid_depth: float = 0.3  # a frame with fewer pixels returning depth is not usable
+    # On a sensor model's frames (restored depth): how far a restored surface may lie from the
+    # truth (twice the 95th percentile of the front-depth error under carmine), grown onto the
+    # outer bounds, and the extra depth a neighbour must be nearer by to hide an edge.
+    restored_slack: float = 1e-3
+    restored_occlusion: float = 2e-3
 
 
 @dataclass(frozen=True)

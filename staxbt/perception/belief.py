@@ -60,10 +60,12 @@ class Belief:
 
 def perceive(observation: Observation, config: Config, previous: Belief | None = None) -> Belief:
     """The belief after ``observation``; ``previous`` carries the occupancy history."""
-    noisy = needs_restoring(observation, config)
-    frame = restore(observation, config).observation if noisy else observation
+    restored = restore(observation, config) if needs_restoring(observation, config) else None
+    frame = restored.observation if restored else observation
     mask = target_mask(frame, config.target)
-    objects = tuple(estimate_objects(frame, config, target_segments(frame, mask)))
+    objects = tuple(estimate_objects(frame, config, target_segments(frame, mask),
+                                     restored.shapes if restored else None,
+                                     restored.measured if restored else None))
     model = occupancy_model(config, frame.camera)
     occupancy = model.compute(frame.depth, [o.inner for o in objects], mask)
     ratio = config.target.aspect_ratio

@@ -34,8 +34,12 @@ from staxbt.render.sensor import axial_sigma, depth_metres
 
 _CHI2_OK = 4.0  # a model fits when its reduced chi-square stays below this
 _PREFER = 4.0  # ... and the other model's is this many times larger (or it does not fit)
+_LOOSE = 3.0  # ... or below this many times it while the other model fails outright:
+_DECISIVE = 10.0  # ... fails to fit by this factor, or cannot be fitted at all
 _OUTLIER = 4.0  # columns this many standard errors off a model are not held against it
 _FLOOR = 2e-4  # m: the smallest standard error of a column median (jitter, quantisation)
+_SOLID_COLUMN = 3  # pixels a column needs to count in a shape fit
+_STEEP_TOP = 0.1  # a top face's depth is trusted where its rows descend at least this steeply
 
 
 class NoUsableDepthError(ValueError):
@@ -49,6 +53,10 @@ class Restored:
     observation: Observation  # depth float32 metres, finite everywhere
     valid_share: float  # pixels that returned depth
     shapes: dict[int, str]  # label -> "cuboid", "cylinder", "ambiguous" or "empty"
+    # Pixels of a side whose depth rests on their own column's readings, not on a model carried
+    # into a column with no readings (a side seen edge-on turns a millimetre of fit into
+    # centimetres of depth there), nor on the fitted top (likewise at its far edge).
+    measured: np.ndarray
 
 
 def needs_restoring(obs: Observation, config: Config) -> bool:
@@ -66,18 +74,20 @@ def restore(obs: Observation, config: Config) -> Restored:
     share = float(valid.mean())
     need = config.perception.min_valid_depth
     if share < need:
-        raise NoUsableDepthError(f"no usable depth: {share:.0%} of the pixels returned depth "
-                            f"(at least {need:.0%} needed)")
+        raise NoUsableDepthError(f"no usable depth: {share:.0%} of the pixels returned "
+                                 f"depth (at least {need:.0%} needed)")
     cam = obs.camera
     background, _ = shelf_background(cam, config.shelf)
     seg = obs.segmentation
     depth = depth / _scale_error(depth, background, seg == SHELF_LABEL)
     out = background.astype(np.float64).copy()
+    measured = np.ones(seg.shape, bool)
     shapes: dict[int, str] = {}
     # A pixel beside another segment may have read it (jitter, a lidar's mixed pixels).
     inner = np.ones(seg.shape, bool)
     inner[:, 1:] &= seg[:, 1:] == seg[:, :-1]
     inner[:, :-1] &= seg[:, :-1] == seg[:, 1:]
+    lower = _lower_medians(seg, depth)
     flat = seg.ravel()
     order = np.argsort(flat, kind="stable")
     bounds = np.flatnonzero(np.diff(flat[order])) + 1
@@ -86,20 +96,25 @@ def restore(obs: Observation, config: Config) -> Restored:
         if label == SHELF_LABEL:
             continue
         rows, cols = np.divmod(chunk, seg.shape[1])
-        d, shape = _restore_segment(rows, cols, depth[rows, cols], inner[rows, cols], cam,
-                                    config)
+        d, shape, sure = _restore_segment(rows, cols, depth[rows, cols], inner[rows, cols],
+                                          lower[rows, cols], cam, config)
         out[rows, cols] = np.minimum(d, background[rows, cols])  # nothing lies behind the shelf
+        measured[rows, cols] = sure
         shapes[label] = shape
-    return Restored(replace(obs, depth=out.astype(np.float32)), share, shapes)
+        if shape == "empty":  # no depth to place it by: unknown, not an object to estimate
+            seg = seg if seg is not obs.segmentation else seg.copy()
+            seg[rows, cols] = SHELF_LABEL
+    return Restored(replace(obs, depth=out.astype(np.float32), segmentation=seg), share, shapes,
+                    measured)
 
 
 def _scale_error(depth: np.ndarray, background: np.ndarray, shelf: np.ndarray) -> float:
     """The frame's depth scale error (a lidar's per-frame bias), read off the shelf itself,
     whose depth the calibration knows: the median ratio of observed to known depth."""
-    seen = shelf & np.isfinite(depth)
+    seen = (shelf & np.isfinite(depth)).ravel()[::7]  # a sample is plenty for a median
     if seen.sum() < 100:
         return 1.0
-    return float(np.median(depth[seen] / background[seen]))
+    return float(np.median(depth.ravel()[::7][seen] / background.ravel()[::7][seen]))
 
 
 @dataclass
@@ -111,29 +126,38 @@ class _Columns:
 
 
 def _restore_segment(rows: np.ndarray, cols: np.ndarray, d: np.ndarray, inner: np.ndarray,
-                     cam: Camera, config: Config) -> tuple[np.ndarray, str]:
+                     lower: np.ndarray, cam: Camera,
+                     config: Config) -> tuple[np.ndarray, str, np.ndarray]:
+    """The segment's restored depth, its shape, and which of its pixels were measured."""
     ok = np.isfinite(d)
     if ok.sum() < 3:
-        return np.zeros(len(d)), "empty"
-    if (ok & inner).sum() >= max(3, ok.sum() // 2):
-        ok &= inner  # the edge pixels are the least trustworthy: fit without them
+        return np.zeros(len(d)), "empty", np.zeros(len(d), bool)
     r, c, dv = rows[ok], cols[ok], d[ok]
     sigma = axial_sigma(config.sensor, dv)
-    z_top = _top_height(r, c, dv, sigma, cam)
+    z_top = _top_height(r, dv, lower[ok], sigma, cam)  # every pixel: a thin top is all edge
     side = np.ones(len(dv), bool)
     if z_top is not None:
         slope = cam.row_slope(r)
         z = cam.position[2] + slope * dv
         side = ~(np.abs(z - z_top) < np.maximum(3 * np.abs(slope) * sigma, 1e-3))
+    trusted = inner[ok]
+    if (side & trusted).sum() >= max(3, side.sum() // 2):
+        side &= trusted  # the sides from interior pixels: an edge pixel may have read beyond
     columns = _column_medians(c[side], dv[side], config)
     if columns is None:
         side_depth, shape = None, "ambiguous"
     else:
         side_depth, shape = _fit_side(columns, cam, config)
-    return _redraw(rows, cols, side_depth, z_top, cam), shape
+    depth, on_top = _redraw(rows, cols, side_depth, z_top, cam)
+    # The top seen at a grazing angle is as unsure as a side seen edge-on: where its rows
+    # descend by less than 1 in 10, a millimetre of height is over a centimetre of depth.
+    steep = np.abs(cam.row_slope(rows)) >= _STEEP_TOP
+    side_sure = np.isin(cols, columns.u) if columns is not None else np.zeros_like(on_top)
+    sure = np.where(on_top, steep, side_sure)
+    return depth, shape, sure
 
 
-def _top_height(r: np.ndarray, c: np.ndarray, d: np.ndarray, sigma: np.ndarray,
+def _top_height(r: np.ndarray, d: np.ndarray, lower: np.ndarray, sigma: np.ndarray,
                 cam: Camera) -> float | None:
     """The top face's height, or None when no top face is in view (a consensus fit).
 
@@ -142,15 +166,20 @@ def _top_height(r: np.ndarray, c: np.ndarray, d: np.ndarray, sigma: np.ndarray,
     it explains more than no top at all. A pixel that read a neighbouring row (the lateral
     jitter) is about one row's depth step off and counts for none.
     """
-    lower = _column_lower_median(r, c, d)
     slope = cam.row_slope(r)
     pz = cam.position[2]
     z_all = pz + slope * d
     behind = (d > lower + 3 * sigma + 1e-3) & (slope < 0) & (z_all < pz - 2e-3)
     if behind.sum() < 3:
         return None
-    proposals = np.unique(np.round(np.quantile(z_all[behind], np.linspace(0, 1, 41)), 4))
+    heights = np.sort(z_all[behind])
+    proposals = np.unique(np.round(heights[np.linspace(0, len(heights) - 1, 15).astype(int)], 4))
     tol = 2.5 * sigma + 1e-3
+    # Only pixels some proposal would put on the top face can tell the proposals apart.
+    with np.errstate(divide="ignore"):
+        deepest = np.where(slope < 0, (proposals.min() - pz) / slope, -np.inf)
+    rel = deepest > lower - tol
+    d, lower, tol, slope, z_all = d[rel], lower[rel], tol[rel], slope[rel], z_all[rel]
     with np.errstate(divide="ignore"):
         top = np.where(slope[None, :] < 0, (proposals[:, None] - pz) / slope[None, :], -np.inf)
     fits = np.abs(d[None, :] - np.maximum(lower[None, :], top)) < tol[None, :]
@@ -164,71 +193,141 @@ def _top_height(r: np.ndarray, c: np.ndarray, d: np.ndarray, sigma: np.ndarray,
     return float(np.median(z_all[on_top]))
 
 
-def _column_lower_median(r: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Per pixel: the median depth of the lower half of its column's pixels."""
-    order = np.lexsort((r, c))
-    cs = c[order]
-    start = np.r_[0, np.flatnonzero(np.diff(cs)) + 1]
-    count = np.diff(np.r_[start, len(cs)])
-    rank = np.arange(len(cs)) - np.repeat(start, count)
-    lower = rank >= np.repeat(count // 2, count)
-    keys, med = _group_median(cs[lower], d[order][lower])
-    per = np.empty(len(d))
-    per[order] = med[np.searchsorted(keys, cs)]
-    return per
+def _lower_medians(seg: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """Per pixel: the median depth of the lower half of its segment's pixels in its column
+    (NaN for the shelf and for pixels without depth); all segments at once."""
+    flat = np.flatnonzero((seg != SHELF_LABEL) & np.isfinite(depth))  # raster order
+    width = seg.shape[1]
+    key = seg.ravel()[flat].astype(np.int64) * width + flat % width
+    order = np.argsort(key, kind="stable")  # each (segment, column) top to bottom
+    keys = key[order]
+    start = _starts(keys)
+    count = np.diff(np.append(start, len(keys)))
+    rank = np.arange(len(keys)) - np.repeat(start, count)
+    low = rank >= np.repeat(count // 2, count)
+    values = depth.ravel()[flat][order]
+    k, med = _group_median(keys[low], values[low])
+    out = np.full(depth.size, np.nan)
+    out[flat[order]] = med[np.searchsorted(k, keys)]
+    return out.reshape(depth.shape)
+
+
+def _starts(sorted_keys: np.ndarray) -> np.ndarray:
+    """Where each run of equal keys begins in a sorted array."""
+    return np.flatnonzero(np.concatenate(([True], sorted_keys[1:] != sorted_keys[:-1])))
 
 
 def _group_median(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The (lower) median of ``values`` for each distinct key, keys sorted."""
-    order = np.lexsort((values, keys))
+    """The (lower) median of ``values`` (depths, under 100 m) for each distinct integer key,
+    keys sorted."""
+    order = np.argsort(keys * 100.0 + values)  # one sort by key, then value
     k = keys[order]
-    start = np.r_[0, np.flatnonzero(np.diff(k)) + 1]
-    count = np.diff(np.r_[start, len(k)])
+    start = _starts(k)
+    count = np.diff(np.append(start, len(k)))
     return k[start], values[order][start + (count - 1) // 2]
 
 
 def _column_medians(c: np.ndarray, d: np.ndarray, config: Config) -> _Columns | None:
+    """Each column's side depth: the mean of the pixels near the column's median (robust to
+    what an edge pixel read, and finer than the 1 mm quantum, which the noise dithers)."""
     if len(c) == 0:
         return None
     u, med = _group_median(c, d)
-    count = np.bincount(np.searchsorted(u, c), minlength=len(u))
-    sigma = axial_sigma(config.sensor, med)
+    index = np.searchsorted(u, c)
+    sigma = axial_sigma(config.sensor, d)
     q = config.sensor.quantum
-    error = np.sqrt((np.pi / 2 * sigma**2 + q * q / 12) / count + _FLOOR**2)
-    return _Columns(u, med, error, count)
+    near = np.abs(d - med[index]) <= 3 * np.hypot(sigma, q)
+    count = np.bincount(index[near], minlength=len(u))
+    total = np.bincount(index[near], weights=d[near], minlength=len(u))
+    mean = np.where(count > 0, total / np.maximum(count, 1), med)
+    count = np.maximum(count, 1)
+    sigma_u = axial_sigma(config.sensor, mean)
+    # The lateral jitter makes a pixel read a neighbouring column: on a side seen at a grazing
+    # angle that is depth noise too, as large as the depth step between columns.
+    step = np.zeros(len(u))
+    if len(u) > 1:  # the larger depth step to a neighbouring column, per column of jitter
+        per = np.abs(np.diff(mean)) / np.diff(u)
+        step = np.maximum(np.append(per, 0.0), np.concatenate(([0.0], per)))
+    lateral = _lateral_px(config) * step
+    error = np.sqrt((sigma_u**2 + q * q / 12 + lateral**2) / count + _FLOOR**2)
+    return _Columns(u, mean, error, count)
+
+
+def _lateral_px(config: Config) -> float:
+    sensor = config.sensor
+    return {"carmine": sensor.carmine_lateral_px, "l515": sensor.l515_lateral_px}.get(
+        sensor.model, 0.0)
 
 
 SideDepth = Callable[[np.ndarray], np.ndarray]  # image columns -> side depth (m)
 
 
 def _fit_side(col: _Columns, cam: Camera, config: Config) -> tuple[SideDepth, str]:
-    """The side depth of any column under the adopted model, and the model's name."""
-    box = _fit_box(col, cam)
-    cyl = _fit_circle(col, cam, config)
+    """The side depth of any column under the adopted model, and the model's name.
+
+    The models are fitted on the columns of at least three pixels: a column of one or two is
+    a sliver along an edge, where a reading is as likely a neighbour's as its own.
+    """
+    solid = col.count >= _SOLID_COLUMN
+    fit_on = _Columns(col.u[solid], col.median[solid], col.error[solid], col.count[solid]) \
+        if solid.sum() >= 3 else col
+    box = _fit_box(fit_on, cam)
+    # A front and a side meeting at a corner, fitting within the noise, are a box's: no arc
+    # of a circle fits both planes at once.
+    corner = box is not None and box[2] and box[1] <= _CHI2_OK
+    cyl = None if corner else _fit_circle(fit_on, cam, config)
     box_ok = box is not None and box[1] <= _CHI2_OK
     cyl_ok = cyl is not None and cyl[1] <= _CHI2_OK
 
     def medians(u: np.ndarray) -> np.ndarray:
         return np.interp(u, col.u, col.median)
 
-    def or_medians(model: SideDepth) -> SideDepth:  # a grazing ray the fit just misses
-        return lambda u: np.where(np.isfinite(d := model(u)), d, medians(u))
+    def checked(model: SideDepth) -> SideDepth:
+        """The model where the column agrees with it: a plane seen at a grazing angle turns a
+        millimetre of fit into centimetres of depth, and the column's own median says so."""
+        def side(u: np.ndarray) -> np.ndarray:
+            d = model(u)
+            at = np.clip(np.searchsorted(col.u, u), 0, len(col.u) - 1)
+            measured = col.u[at] == u
+            off = np.abs(d - col.median[at]) > _OUTLIER * col.error[at] + 2 * config.sensor.quantum
+            return np.where(~np.isfinite(d) | (measured & off), medians(u), d)
+        return side
+
+    def or_medians(model: SideDepth) -> SideDepth:
+        return checked(model)
+
+    def or_tangent(p: np.ndarray) -> SideDepth:  # a grazing ray the circle just misses
+        px, py, _ = cam.position
+        return checked(lambda u: _circle_entry(p, cam.column_slope(u), px, py, tangent=True))
 
     if box_ok and (not cyl_ok or cyl[1] > _PREFER * box[1]):
         return or_medians(box[0]), "cuboid"
     if cyl_ok and (not box_ok or box[1] > _PREFER * cyl[1]):
-        return or_medians(cyl[0]), "cylinder"
+        return or_tangent(cyl[2]), "cylinder"
+    if box_ok and cyl_ok:  # both fit: the circle's third parameter must earn its place
+        n = len(fit_on.u)
+        gain = box[1] * max(n - 2, 1) - cyl[1] * max(n - 3, 1)
+        return (or_tangent(cyl[2]), "cylinder") if gain >= 9.0 else (or_medians(box[0]),
+                                                                     "cuboid")
+    # Neither fits within the noise (outlier columns the trimming kept): one that fits
+    # within a few times it, while the other fails outright, still tells the shape.
+    loose = _LOOSE * _CHI2_OK
+    if box is not None and box[1] <= loose and (cyl is None or cyl[1] > _DECISIVE * box[1]):
+        return or_medians(box[0]), "cuboid"
+    if cyl is not None and cyl[1] <= loose and (box is None or box[1] > _DECISIVE * cyl[1]):
+        return or_tangent(cyl[2]), "cylinder"
     return medians, "ambiguous"
 
 
-def _fit_box(col: _Columns, cam: Camera) -> tuple[SideDepth, float] | None:
-    """A front plane, plus the side plane facing the camera; (model, reduced chi-square)."""
+def _fit_box(col: _Columns, cam: Camera) -> tuple[SideDepth, float, bool] | None:
+    """A front plane, plus the side plane facing the camera; (model, reduced chi-square,
+    whether a side plane was needed)."""
     keep = np.ones(len(col.u), bool)
     for _ in range(2):
         fit = _box_least_squares(col, cam, keep)
         if fit is None:
             return None
-        model = fit
+        model, has_side = fit
         pred = model(col.u)
         res = np.abs(col.median - pred) / col.error
         keep_next = res < _OUTLIER
@@ -237,10 +336,11 @@ def _fit_box(col: _Columns, cam: Camera) -> tuple[SideDepth, float] | None:
         keep = keep_next
     res = (col.median - pred)[keep] / col.error[keep]
     dof = max(int(keep.sum()) - 2, 1)
-    return model, float(res @ res / dof)
+    return model, float(res @ res / dof), has_side
 
 
-def _box_least_squares(col: _Columns, cam: Camera, keep: np.ndarray) -> SideDepth | None:
+def _box_least_squares(col: _Columns, cam: Camera,
+                       keep: np.ndarray) -> tuple[SideDepth, bool] | None:
     """Best split of the columns into front (outer) and side (inner) by weighted least squares.
 
     Side pixels lie on x = x_s, so their depth is (x_s - px) / slope(u); the side facing the
@@ -253,8 +353,8 @@ def _box_least_squares(col: _Columns, cam: Camera, keep: np.ndarray) -> SideDept
     order = np.argsort(col.u) if inward >= 0 else np.argsort(-col.u)
     w = np.where(keep, 1.0 / col.error**2, 0.0)[order]
     m, a = col.median[order], 1.0 / slope[order]
-    pre = [np.r_[0.0, np.cumsum(x)] for x in (w, w * m, w * m * m)]
-    suf = [np.r_[np.cumsum(x[::-1])[::-1], 0.0] for x in (w * m * m, w * a * m, w * a * a)]
+    pre = [np.concatenate(([0.0], np.cumsum(x))) for x in (w, w * m, w * m * m)]
+    suf = [np.append(np.cumsum(x[::-1])[::-1], 0.0) for x in (w * m * m, w * a * m, w * a * a)]
     with np.errstate(divide="ignore", invalid="ignore"):
         front = pre[2] - np.where(pre[0] > 0, pre[1] ** 2 / pre[0], 0.0)
         side = suf[0] - np.where(suf[2] > 0, suf[1] ** 2 / suf[2], 0.0)
@@ -265,22 +365,21 @@ def _box_least_squares(col: _Columns, cam: Camera, keep: np.ndarray) -> SideDept
         k = n
     d_front = pre[1][k] / pre[0][k] if pre[0][k] > 0 else -np.inf
     side_x = suf[1][k] / suf[2][k] if k < n and suf[2][k] > 0 else None
-    side_cols = col.u[order][k:]
-    lo, hi = (side_cols.min() - 1, side_cols.max() + 1) if side_x is not None else (0, -1)
 
     def model(u: np.ndarray) -> np.ndarray:
         out = np.full(np.shape(u), d_front)
-        if side_x is not None:  # only where the side was seen: it ends at the box's corner
+        if side_x is not None:  # the farther entry: the side beyond the corner, else the front
             s = cam.column_slope(u)
             with np.errstate(divide="ignore", invalid="ignore"):
-                on_side = np.where((s * side_x > 0) & (u >= lo) & (u <= hi), side_x / s, -np.inf)
+                on_side = np.where(s * side_x > 0, side_x / s, -np.inf)
             out = np.maximum(out, on_side)
         return out
 
-    return model
+    return model, side_x is not None
 
 
-def _fit_circle(col: _Columns, cam: Camera, config: Config) -> tuple[SideDepth, float] | None:
+def _fit_circle(col: _Columns, cam: Camera,
+                config: Config) -> tuple[SideDepth, float, np.ndarray] | None:
     """An upright cylinder's circle through the column points, refined on the depths."""
     if len(col.u) < 4:
         return None
@@ -298,13 +397,19 @@ def _fit_circle(col: _Columns, cam: Camera, config: Config) -> tuple[SideDepth, 
         pred = _circle_entry(p, slope, px, py)
         if not np.isfinite(pred).all():
             return None
-        jac = np.stack([(_circle_entry(p + h, slope, px, py) - pred) / 1e-6
-                        for h in np.eye(3) * 1e-6], axis=1)
+        # The entry depth t solves (ox + s t)^2 + (oy - t)^2 = r^2 (o: camera - centre), so
+        # dt/dp = -(df/dp) / (df/dt) by implicit differentiation.
+        ex, ey = px - p[0] + slope * pred, py - p[1] - pred
+        dfdt = 2 * (slope * ex - ey)
+        jac = -np.stack([-2 * ex, -2 * ey, np.full_like(ex, -2 * p[2])], axis=1) / dfdt[:, None]
         lhs = jac.T @ (jac * w[:, None])
         try:
-            p = p + np.linalg.solve(lhs, jac.T @ (w * (col.median - pred)))
+            step = np.linalg.solve(lhs, jac.T @ (w * (col.median - pred)))
         except np.linalg.LinAlgError:
             return None
+        p = p + step
+        if np.abs(step).max() < 1e-5:  # converged to a hundredth of a millimetre
+            break
     pred = _circle_entry(p, slope, px, py)
     r_lo, r_hi = config.objects.cylinder_radius
     if not (np.isfinite(pred).all() and 0.5 * r_lo <= p[2] <= 1.5 * r_hi):
@@ -317,30 +422,37 @@ def _fit_circle(col: _Columns, cam: Camera, config: Config) -> tuple[SideDepth, 
     def model(u: np.ndarray) -> np.ndarray:
         return _circle_entry(p, cam.column_slope(u), px, py)
 
-    return model, float(res[keep] @ res[keep] / max(int(keep.sum()) - 3, 1))
+    return model, float(res[keep] @ res[keep] / max(int(keep.sum()) - 3, 1)), p
 
 
-def _circle_entry(p: np.ndarray, slope: np.ndarray, px: float, py: float) -> np.ndarray:
-    """Depth at which each column's ray enters the circle (cx, cy, r); NaN if it misses."""
+def _circle_entry(p: np.ndarray, slope: np.ndarray, px: float, py: float,
+                  tangent: bool = False) -> np.ndarray:
+    """Depth at which each column's ray enters the circle (cx, cy, r); where it misses, NaN,
+    or with ``tangent`` the depth of its closest approach."""
     cx, cy, r = p
     ox, oy = px - cx, py - cy
     qa = slope * slope + 1.0
     qb = 2.0 * (slope * ox - oy)
     qc = ox * ox + oy * oy - r * r
     disc = qb * qb - 4 * qa * qc
+    if tangent:
+        disc = np.maximum(disc, 0.0)
     with np.errstate(invalid="ignore"):
         return (-qb - np.sqrt(disc)) / (2 * qa)
 
 
 def _redraw(rows: np.ndarray, cols: np.ndarray, side_depth: SideDepth | None,
-            z_top: float | None, cam: Camera) -> np.ndarray:
-    """Each pixel's depth: the farther of its column's side entry and its row's top entry."""
+            z_top: float | None, cam: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Each pixel's depth, the farther of its column's side entry and its row's top entry,
+    and which pixels the top gave."""
     d = np.full(len(rows), -np.inf)
     if side_depth is not None:
         d = side_depth(cols)
+    on_top = np.zeros(len(rows), bool)
     if z_top is not None:
         slope = cam.row_slope(rows)
         with np.errstate(divide="ignore"):
             top = np.where(slope < 0, (z_top - cam.position[2]) / slope, -np.inf)
+        on_top = top > d
         d = np.maximum(d, top)
-    return np.where(np.isfinite(d) & (d > 0), d, 0.0)
+    return np.where(np.isfinite(d) & (d > 0), d, 0.0), on_top

@@ -14,7 +14,7 @@ object consistent with the observation. This is what policies may know: never th
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from staxbt.render.observation import Observation
 from staxbt.render.renderer import SHELF_LABEL
 from staxbt.world.geometry import Prism, box, cylinder
 from staxbt.world.objects import FLOOR
+
+_CIRCLE_SLACK = 3e-3  # m: how far a circle fitted on restored depth may be off (measured)
+_EVIDENCE = 2
 
 
 @dataclass(frozen=True)
@@ -63,25 +66,52 @@ class ObservedObject:
 
 @dataclass
 class _Segment:
+    """One segment's pixels, in raster order (row by row, columns ascending)."""
+
     label: int
     rows: np.ndarray
     cols: np.ndarray
     depth: np.ndarray
     points: np.ndarray  # (n, 3)
+    sure: np.ndarray | None = None  # pixels whose depth was measured (None: all)
+    _extremes: dict[tuple[bool, bool], np.ndarray] = field(default_factory=dict, repr=False)
+
+    def extreme(self, of_rows: bool, low: bool) -> np.ndarray:
+        """The first (low) or last pixel of each row, or the top (low) or bottom pixel of
+        each column; the raster order makes both a matter of where runs begin and end."""
+        key = (of_rows, low)
+        if key not in self._extremes:
+            if of_rows:
+                group, order = self.rows, None
+            else:
+                order = np.argsort(self.cols, kind="stable")  # each column top to bottom
+                group = self.cols[order]
+            change = group[1:] != group[:-1]
+            edge = np.concatenate(([True], change)) if low else np.concatenate((change, [True]))
+            pick = np.zeros(len(group), bool)
+            pick[np.flatnonzero(edge) if order is None else order[edge]] = True
+            self._extremes[key] = pick
+        return self._extremes[key]
 
 
-def estimate_objects(obs: Observation, config: Config,
-                     target: set[int] | None = None) -> list[ObservedObject]:
+def estimate_objects(obs: Observation, config: Config, target: set[int] | None = None,
+                     shapes: dict[int, str] | None = None,
+                     measured: np.ndarray | None = None) -> list[ObservedObject]:
     """Estimates for every labelled segment except the shelf's and the target's.
 
     ``target`` names the target's segments when the frame does not (by colour, on real
-    frames); by default only ``obs.target_label`` is skipped.
+    frames); by default only ``obs.target_label`` is skipped. ``shapes`` are the shapes depth
+    restoration fitted (:mod:`staxbt.perception.depth`), which then replace the exact-fit test
+    of a noiseless frame; ``measured`` marks the pixels whose restored depth is measured, the
+    only ones trusted to say how deep an object certainly reaches.
     """
     skip = {SHELF_LABEL} | (target or set())
     if obs.target_label is not None:
         skip.add(obs.target_label)
     seg = obs.segmentation
-    points = obs.camera.unproject(obs.depth.astype(np.float64))
+    cam = obs.camera
+    sx, sz = cam.ray_slopes()
+    px, py, pz = cam.position
     order = np.argsort(seg, axis=None, kind="stable")
     flat_labels = seg.ravel()[order]
     bounds = np.flatnonzero(np.diff(flat_labels)) + 1
@@ -91,10 +121,13 @@ def estimate_objects(obs: Observation, config: Config,
         if label in skip:
             continue
         rows, cols = np.divmod(chunk, seg.shape[1])
-        raw[label] = _Segment(label, rows, cols, obs.depth[rows, cols].astype(np.float64),
-                              points[rows, cols])
-    shapes = {label: _fit(s, obs, config) for label, s in raw.items()}
-    return _with_supports(shapes, raw, obs, config)
+        d = obs.depth[rows, cols].astype(np.float64)
+        points = np.stack([px + sx[cols] * d, py - d, pz + sz[rows] * d], axis=-1)
+        raw[label] = _Segment(label, rows, cols, d, points,
+                              None if measured is None else measured[rows, cols])
+    fitted = shapes or {}
+    fits = {label: _fit(s, obs, config, fitted.get(label)) for label, s in raw.items()}
+    return _with_supports(fits, raw, obs, config)
 
 
 @dataclass
@@ -137,43 +170,46 @@ def _nearer_neighbours(s: _Segment, pick: np.ndarray, obs: Observation, dr: int,
 
 
 def _occluded(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
-              margin: float) -> bool:
-    """Whether no picked pixel has a clearly farther neighbour on that side: then the edge
-    there is nowhere in view (a box's edge seen against the background in one row bounds it
-    in every row; a neighbour at about the same depth may hide it)."""
+              margin: float, evidence: int = 1) -> bool:
+    """Whether fewer than ``evidence`` picked pixels have a clearly farther neighbour on that
+    side: then the edge there is nowhere in view (a box's edge seen against the background in
+    one row bounds it in every row; a neighbour at about the same depth may hide it)."""
     nearer, _ = _nearer_neighbours(s, pick, obs, dr, dc, -margin)
-    return bool(nearer.all())
+    return int((~nearer).sum()) < min(evidence, len(nearer))
 
 
-def _fit(s: _Segment, obs: Observation, config: Config) -> _Fit:
+def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = None) -> _Fit:
     cam, oc, pc = obs.camera, config.objects, config.perception
     flat, level, grow = pc.plane_tolerance, pc.level_tolerance, pc.size_margin
+    margin = pc.occlusion_margin + (pc.restored_occlusion if _restored(config) else 0.0)
     x, y, z = s.points[:, 0], s.points[:, 1], s.points[:, 2]
     z_max, y_max = float(z.max()), float(y.max())
     on_top = (np.abs(z - z_max) < level) & (z_max < cam.position[2] - flat)
     has_top = _is_top_face(s, on_top, y_max, flat, level)
     on_top &= has_top
     pixel = float(s.depth.max()) / min(cam.fx, cam.fy)  # metres per pixel, at the farthest
-    occ = _Occlusion(s, obs, pc.occlusion_margin)
+    # On restored frames one pixel's edge may be a restoration's slip: two must agree.
+    occ = _Occlusion(s, obs, margin, _EVIDENCE if _restored(config) else 1)
     if has_top:
         top_out, top_known = z_max + grow, True
     elif not occ.top:
         top_out, top_known = z_max + pixel, True
     else:
-        bound = _top_from_rays_above(s, obs, pc.occlusion_margin)
+        bound = _top_from_rays_above(s, obs, margin)
         top_out = min(config.shelf.max_stack_top, max(bound, z_max))
         top_known = bound < np.inf
     xy = _column_points(s, z_max, pc.level_tolerance)
-    shape, (cx, cy, r) = _classify(xy, config)
+    shape, (cx, cy, r) = _classify(xy, config, fitted)
     if shape == "cylinder":
         r = float(np.clip(r, *oc.cylinder_radius))
-        # A radius fitted on restored depth may be a few millimetres large: the inner
-        # cylinder keeps clear of what it cannot promise.
-        shrink = grow + (3e-3 if config.sensor.model != "ideal" else 0.0)
+        # A circle fitted on restored depth is good to a few millimetres: the inner cylinder
+        # keeps clear of what it cannot promise, the outer takes it in.
+        circle_slack = _CIRCLE_SLACK if _restored(config) else 0.0
+        shrink = grow + circle_slack
         return _Fit("cylinder", cylinder(cx, cy, max(r - shrink, grow), 0.0, z_max),
-                    cylinder(cx, cy, r + grow, 0.0, top_out), cy + r, z_max, top_known, True,
-                    (True, True), float(z.min()), occ.bottom, occ.top, pixel, _lowest(s, pixel),
-                    occ.below)
+                    cylinder(cx, cy, r + grow + circle_slack, 0.0, top_out), cy + r, z_max,
+                    top_known, True, (True, True), float(z.min()), occ.bottom, occ.top, pixel,
+                    _lowest(s, pixel), occ.below)
     w_min, w_max = oc.cuboid_width[0], max(oc.cuboid_width[1], 2 * oc.cylinder_radius[1])
     d_min, d_max = oc.cuboid_depth[0], max(oc.cuboid_depth[1], 2 * oc.cylinder_radius[1])
     (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
@@ -186,13 +222,17 @@ def _fit(s: _Segment, obs: Observation, config: Config) -> _Fit:
     front_known = (len(np.unique(s.cols[front_rows])) >= 2
                    and len(np.unique(s.rows[front_rows])) >= 2)
     front_out = y_max if front_known else min(y_max + d_max, ymax)
-    back_seen = float(y.min())
-    back_bound = max(_back_from_top(s, on_top, z_max, x_lo, x_hi, obs),
+    sure = y if s.sure is None or not s.sure.any() else y[s.sure]
+    back_seen = float(sure.min())
+    # A restored top may sit a little high; the rays over it then bound the back too tight.
+    back_bound = max(_back_from_top(s, on_top, z_max - _noise_slack(config), x_lo, x_hi, obs),
                      _back_from_side(s, on_top, x_lo, x_hi, y_max, obs, flat))
     depth_known = back_bound > -np.inf
     in_back = min(back_seen, y_max - d_min) if front_known else back_seen
     # The true front is at or before y_max, so the back is at most d_max behind y_max.
     out_back = back_bound if depth_known else max(y_max - d_max, ymin)
+    if _restored(config):  # a restored point beyond what the rays allow is a restoration's slip
+        in_back = max(in_back, min(out_back, y_max))
     # Image left is +x: a nearer left neighbour hides the high-x edge.
     # With one edge hidden, the object still spans w_min from its seen edge (known to a pixel).
     in_x0 = min(x_lo, x_hi + pixel - w_min) if occ.right and not occ.left else x_lo
@@ -280,10 +320,10 @@ def _lowest(s: _Segment, pixel: float) -> np.ndarray:
 class _Occlusion:
     """Which sides of a segment border a nearer object (what lies beyond them is unseen)."""
 
-    def __init__(self, s: _Segment, obs: Observation, margin: float) -> None:
-        self.left = _occluded(s, _row_extreme(s, low=True), obs, 0, -1, margin)
-        self.right = _occluded(s, _row_extreme(s, low=False), obs, 0, 1, margin)
-        self.top = _occluded(s, _col_extreme(s, low=True), obs, -1, 0, margin)
+    def __init__(self, s: _Segment, obs: Observation, margin: float, evidence: int = 1) -> None:
+        self.left = _occluded(s, _row_extreme(s, low=True), obs, 0, -1, margin, evidence)
+        self.right = _occluded(s, _row_extreme(s, low=False), obs, 0, 1, margin, evidence)
+        self.top = _occluded(s, _col_extreme(s, low=True), obs, -1, 0, margin, evidence)
         bottom = _col_extreme(s, low=False)
         nearer, labels = _nearer_neighbours(s, bottom, obs, 1, 0, margin)
         self.bottom = bool(nearer.any())
@@ -344,33 +384,25 @@ def _back_from_side(s: _Segment, on_top: np.ndarray, x_lo: float, x_hi: float, y
     return best
 
 
-def _extreme(group: np.ndarray, along: np.ndarray, low: bool) -> np.ndarray:
-    """For each value of ``group``, the pixel with the lowest (or highest) ``along``."""
-    pick = np.zeros(len(group), bool)
-    order = np.lexsort((along if low else -along, group))
-    first = np.r_[True, np.diff(group[order]) != 0]
-    pick[order[first]] = True
-    return pick
-
-
 def _row_extreme(s: _Segment, low: bool) -> np.ndarray:
     """The first (low) or last pixel of each row of the segment."""
-    return _extreme(s.rows, s.cols, low)
+    return s.extreme(True, low)
 
 
 def _col_extreme(s: _Segment, low: bool) -> np.ndarray:
     """The top (low) or bottom pixel of each column of the segment."""
-    return _extreme(s.cols, s.rows, low)
+    return s.extreme(False, low)
 
 
-def _classify(xy: np.ndarray, config: Config) -> tuple[str, tuple[float, float, float]]:
+def _classify(xy: np.ndarray, config: Config,
+              fitted: str | None = None) -> tuple[str, tuple[float, float, float]]:
     """"cuboid", "cylinder" or "ambiguous" from the column points, and the fitted circle.
 
     A cuboid's column points lie exactly on its front plane or one side plane, a cylinder's
     exactly on a circle; a segment of fewer than three columns, or one both fit about as well,
-    stays ambiguous.
+    stays ambiguous. A shape restoration ``fitted`` within the sensor's noise is taken as is.
     """
-    if len(xy) < 3:
+    if len(xy) < 3 or fitted in ("ambiguous", "empty"):
         return "ambiguous", (0.0, 0.0, 0.0)
     x, y = xy[:, 0], xy[:, 1]
     off_front = np.abs(y - y.max())
@@ -384,6 +416,10 @@ def _classify(xy: np.ndarray, config: Config) -> tuple[str, tuple[float, float, 
     res_circle = float(np.max(np.abs(np.hypot(x - cx, y - cy) - r))) if r2 > 0 else np.inf
     exact = config.perception.exact_fit
     r_lo, r_hi = config.objects.cylinder_radius
+    if fitted == "cuboid" or (fitted == "cylinder" and r2 <= 0):
+        return "cuboid" if fitted == "cuboid" else "ambiguous", (cx, cy, r)
+    if fitted == "cylinder":
+        return "cylinder", (cx, cy, r)
     if res_box <= exact:
         return "cuboid", (cx, cy, r)
     if res_circle <= exact and res_box > 2 * res_circle and 0.5 * r_lo <= r <= 1.5 * r_hi:
@@ -405,10 +441,11 @@ def _with_supports(fits: dict[int, _Fit], raw: dict[int, _Segment], obs: Observa
         low = min(z0, fit.z_low) if sup.seen else max(0.0, fit.top - h_max)
         s = raw[label]
         colour = obs.rgb[s.rows, s.cols].mean(axis=0) if obs.rgb is not None else (0, 0, 0)
+        outer = _grown(fit.outer.with_z(min(low, z0), fit.outer.z1), _noise_slack(config),
+                       config)
         out.append(ObservedObject(
             label=label, id=obs.labels.get(label, f"object{label}"), shape=fit.shape,
-            inner=fit.inner.with_z(min(fit.z_low, fit.top), fit.top),
-            outer=fit.outer.with_z(min(low, z0), fit.outer.z1),
+            inner=fit.inner.with_z(min(fit.z_low, fit.top), fit.top), outer=outer,
             front=fit.front, top=fit.top, bottom=z0, depth_known=fit.depth_known,
             top_known=fit.top_known, x_known=fit.x_known, support=sup.on,
             support_seen=sup.seen, might_rest_on=sup.maybe,
@@ -417,6 +454,28 @@ def _with_supports(fits: dict[int, _Fit], raw: dict[int, _Segment], obs: Observa
     tol = config.perception.plane_tolerance
     out = [replace(o, outer=_clipped(o, out, tol)) for o in out]
     return sorted(out, key=lambda o: o.label)
+
+
+def _restored(config: Config) -> bool:
+    """Whether the frames come restored from a sensor model's noise (not exact)."""
+    return config.sensor.model != "ideal"
+
+
+def _noise_slack(config: Config) -> float:
+    """How far a restored surface may lie from the truth (0 on exact frames), metres."""
+    return config.perception.restored_slack if _restored(config) else 0.0
+
+
+def _grown(p: Prism, slack: float, config: Config) -> Prism:
+    """The prism grown by ``slack`` sideways and up, kept inside the shelf."""
+    if slack <= 0:
+        return p
+    (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
+    if p.circle:
+        cx, cy = p.centre
+        return cylinder(cx, cy, p.radius + slack, p.z0, p.z1 + slack)
+    return box(max(p.x0 - slack, xmin), min(p.x1 + slack, xmax), max(p.y0 - slack, ymin),
+               min(p.y1 + slack, ymax), p.z0, p.z1 + slack)
 
 
 def _clipped(o: ObservedObject, others: list[ObservedObject], tol: float) -> Prism:
@@ -497,10 +556,13 @@ def _support_of(label: int, fits: dict[int, _Fit], cam: Camera, config: Config) 
     h_min = min(oc.cuboid_height[0], oc.cylinder_height[0])
     h_max = max(oc.cuboid_height[1], oc.cylinder_height[1])
     eps, tol = pc.level_tolerance, pc.plane_tolerance
-    if config.sensor.model != "ideal":
-        # A restored top may sit a row low (a top face too thin to fit is missed): the
-        # contact test allows a pixel either way.
-        eps += fit.pixel
+    if _restored(config):
+        # A restored top may sit a row off (a top face too thin to fit is missed, or fitted
+        # a row high), and a fitted circle be a few millimetres off (its inner prism gives
+        # them up): the contact test allows two and a half pixels in height and the circle's
+        # slack in the footprint.
+        eps += 2.5 * fit.pixel
+        tol += _CIRCLE_SLACK
     resting, maybe = [], []
     for other, f in fits.items():
         if other == label or fit.top - f.top < h_min - tol:

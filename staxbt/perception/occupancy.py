@@ -21,8 +21,9 @@ rows) is computed once per config; an observation costs a few gathers per (pose,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import lru_cache
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache, partial
 
 import numpy as np
 
@@ -88,16 +89,21 @@ class Occupancy:
     """The distribution for one target aspect ratio (height : width)."""
 
     aspect_ratio: float
-    p2d: np.ndarray  # (H, W) float64
     p1d: np.ndarray  # (W,) float64
     possible: np.ndarray  # (ny, nx) bool over the pose grid
     collapsed: bool  # the target was partly visible and the poses had to explain it
     tables: Tables | None = None  # the bookkeeping it came from (for incremental updates)
     view: DepthView | None = None
+    splat: Callable[[], np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_possible(self) -> int:
         return int(self.possible.sum())
+
+    @cached_property
+    def p2d(self) -> np.ndarray:
+        """(H, W) float64, drawn when first asked for: only pictures read it."""
+        return self.splat()
 
 
 @dataclass(frozen=True)
@@ -197,9 +203,9 @@ class OccupancyModel:
         out = {}
         for ratio in self.heights:
             t = self.tables(ratio, view, obstacles)
-            p2d = self._splat(self.bands[ratio], t.possible)
-            out[ratio] = Occupancy(ratio, p2d, t.p1d, t.possible.reshape(self.grid_shape),
-                                   view.collapse, t, view)
+            out[ratio] = Occupancy(ratio, t.p1d, t.possible.reshape(self.grid_shape),
+                                   view.collapse, t, view,
+                                   partial(self._splat, self.bands[ratio], t.possible))
         return out
 
     def view(self, depth: np.ndarray, target_mask: np.ndarray | None = None) -> DepthView:
