@@ -122,6 +122,37 @@ def errors(count: int = 40) -> None:
     print(f"  outer bound holds the object   : {np.mean([r['sound'] for r in rows]):.4f}")
 
 
+def visibility(count: int = 40) -> None:
+    """The estimated visibility (colour mask, estimated denominator under a sensor model)
+    against the simulator's exact one, on shelves cleared one stack top after another."""
+    import dataclasses
+
+    from staxbt.render.renderer import target_visibility
+
+    pairs = []
+    for scene in generate_scenes(10, count, 300, DEFAULT, visibility_for(DEFAULT)):
+        shown = scene.state
+        sensor = Sensor(CONFIG.sensor, scene.seed)
+        while shown.objects:
+            top = next(o for o in shown.objects if shown.is_top(o.id))
+            shown = dataclasses.replace(
+                shown, objects=tuple(x for x in shown.objects if x.id != top.id),
+                support={k: v for k, v in shown.support.items() if k != top.id})
+            truth = target_visibility(shown, CAMERA)
+            if truth > 0:
+                frame = sensor.apply(observe_state(shown, CAMERA))
+                pairs.append((perceive(frame, CONFIG).visibility, truth))
+    est, true = np.array(pairs).T
+    v = CONFIG.episode.visibility_threshold
+    print(f"visibility vs the simulator's ({len(pairs)} frames with some of the target in "
+          f"view, {count} shelves of 10 objects cleared top by top):")
+    print(f"  mean |error| {np.mean(np.abs(est - true)):.3f}, 95th pct "
+          f"{np.percentile(np.abs(est - true), 95):.3f};  verdict at V = {v:g} agrees "
+          f"{np.mean((est >= v) == (true >= v)):.3f}, false success "
+          f"{np.mean((est >= v) & (true < v)):.3f}, missed {np.mean((est < v) & (true >= v)):.3f}")
+
+
 if __name__ == "__main__":
     speed()
     errors()
+    visibility()

@@ -112,6 +112,10 @@ def _main(args: argparse.Namespace) -> int:
         f"FAILURE: {result.failure}"
     print(f"{verdict} after {result.steps} step(s), {result.ticks} ticks, {result.wall_s:.1f} s"
           + (f"; recorded to {args.record}" if args.record else ""))
+    if config.sensor.model != "ideal" and hasattr(robot, "true_visibility"):
+        # The verdict is the robot's, from what its camera showed; the simulator knows better.
+        print(f"(the simulator's exact visibility: {robot.true_visibility():.2f}; the verdict "
+              f"came from the {config.sensor.model} camera's frames)")
     return 0 if result.success else EXIT_FAILED
 
 

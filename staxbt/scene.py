@@ -15,11 +15,16 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from staxbt.cli import CliError, add_config_argument, check_objects, load_config, run_cli
 from staxbt.config import Config
+from staxbt.perception.depth import restore
 from staxbt.render.camera import Camera
 from staxbt.render.images import depth_to_rgb, save_png, segmentation_to_rgb, side_by_side
+from staxbt.render.observation import Observation, observe_state
 from staxbt.render.renderer import render_state, target_visibility, visibility_for
+from staxbt.render.sensor import Sensor, depth_metres
 from staxbt.world.generate import generate_scenes
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene, load_scene, load_scenes, save_scenes
@@ -54,13 +59,31 @@ def _check(args: argparse.Namespace, config: Config) -> int:
 
 def _render(args: argparse.Namespace, config: Config) -> int:
     scene = load_scene(args.file, args.index, config.shelf)
-    rendering = render_state(scene.state, Camera.from_config(config.camera))
-    picture = side_by_side([rendering.rgb, depth_to_rgb(rendering.depth),
-                            segmentation_to_rgb(rendering.segmentation)])
+    camera = Camera.from_config(config.camera)
+    rendering = render_state(scene.state, camera)
+    if config.sensor.model == "ideal":
+        panels = [rendering.rgb, depth_to_rgb(rendering.depth)]
+        what = "RGB | depth | segmentation"
+    else:
+        panels = _sensor_panels(observe_state(scene.state, camera), scene, config)
+        what = (f"the {config.sensor.model} camera's RGB | its depth (no return in red) | "
+                "the depth restored | segmentation")
+    picture = side_by_side([*panels, segmentation_to_rgb(rendering.segmentation)])
     save_png(picture, args.out, scale=args.scale)
     print(_describe(args.index, scene, config))
-    print(f"wrote RGB | depth | segmentation to {args.out}")
+    print(f"wrote {what} to {args.out}")
     return 0
+
+
+def _sensor_panels(exact: Observation, scene: Scene, config: Config) -> list[np.ndarray]:
+    """What the configured camera delivers of the scene, and what perception restores."""
+    frame = Sensor(config.sensor, scene.seed or 0).apply(exact)
+    delivered = depth_metres(frame.depth)
+    restored = restore(frame, config).observation.depth
+    near, far = float(exact.depth.min()), float(exact.depth.max())
+    raw = depth_to_rgb(np.nan_to_num(delivered, nan=far), near, far)
+    raw[~np.isfinite(delivered)] = (220, 40, 40)
+    return [frame.rgb, raw, depth_to_rgb(restored, near, far)]
 
 
 def _belief(args: argparse.Namespace, config: Config) -> int:

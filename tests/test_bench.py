@@ -71,3 +71,20 @@ def test_the_table_reports_median_and_quartiles_over_successes():
     assert "| p | SR | 80% |" in table_markdown(summary, ["p"], [6])
     assert "2.5 (1.75 – 3.25)" in table_markdown(summary, ["p"], [6])
     assert COLUMNS[:len(REQUIRED)] == REQUIRED
+
+
+def test_a_policy_names_its_sensor_and_the_table_adds_true_success(tmp_path):
+    assert main(["--policies", "darss@carmine,darss", "--objects", "6", "--trials", "2",
+                 "--workers", "1", "--out", str(tmp_path)]) == 0
+    rows = read_rows(tmp_path / "trials.csv")
+    assert {r["policy"] for r in rows} == {"darss@carmine", "darss"}
+    assert all(r["true_success"] in ("0", "1") for r in rows)
+    ideal = [r for r in rows if r["policy"] == "darss"]
+    assert all(r["true_success"] == r["success"] for r in ideal)  # exact frames: the same
+    table = (tmp_path / "table.md").read_text()
+    assert "| darss@carmine | SR |" in table and "True SR" in table
+
+
+def test_an_unknown_sensor_is_refused(tmp_path, capsys):
+    assert main(["--policies", "darss@kinect", "--objects", "6", "--out", str(tmp_path)]) == 2
+    assert "unknown sensor model 'kinect'" in capsys.readouterr().err

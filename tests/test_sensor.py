@@ -168,3 +168,91 @@ def test_the_true_target_pose_stays_possible(config):
                                            [o.inner for o in belief.objects])[0])
             total += 1
     assert kept >= 0.99 * total
+
+
+class _BlindAfter(FossRobot):
+    """A foss robot whose camera returns no depth from its ``good``-th frame on."""
+
+    def __init__(self, config, scene, good: int) -> None:
+        super().__init__(config, scene)
+        self.good = good
+
+    def observe(self) -> Observation:
+        frame = super().observe()
+        self.good -= 1
+        if self.good >= 0:
+            return frame
+        return dataclasses.replace(frame, depth=np.zeros(frame.depth.shape, np.uint16))
+
+
+@pytest.mark.parametrize("good", [0, 1])
+def test_the_tree_reports_a_blind_frame(good):
+    from staxbt.bt.trial import run_tree_trial
+
+    scene = generated(10, 1, 3)[0]
+    result = run_tree_trial(_BlindAfter(DEFAULT, scene, good), DEFAULT, scene, horizon=20)
+    assert not result.success
+    assert result.failure.startswith("no usable depth: 0% of the pixels returned depth")
+
+
+def test_restoration_recovers_hand_built_surfaces():
+    """A lone box and a lone cylinder under carmine: the fitted shape, depth within half a
+    millimetre on the median pixel and within 2 mm on nine in ten (the rest: a top face too
+    thin to fit, or the cylinder's grazing edge), the shelf exactly as calibrated."""
+    from staxbt.perception.depth import restore
+
+    from helpers import box, cyl, make_state, target_at
+
+    for obj, shape in ((box("b", (0.12, 0.08, 0.15), (0.1, 0.05, 0.0)), "cuboid"),
+                       (cyl("c", 0.05, 0.15, (-0.1, 0.0, 0.0)), "cylinder")):
+        obs = observe(make_state([obj], target=target_at(0.25, -0.2)))
+        for seed in range(5):
+            restored = restore(Sensor(CARMINE.sensor, seed).apply(obs), CARMINE)
+            label = next(k for k, v in obs.labels.items() if v == obj.id)
+            mask = obs.segmentation == label
+            err = np.abs(restored.observation.depth[mask] - obs.depth[mask])
+            assert restored.shapes[label] == shape
+            assert np.median(err) < 5e-4 and np.mean(err < 2e-3) > 0.9, (obj.id, seed)
+            background = obs.segmentation == 0
+            assert np.array_equal(restored.observation.depth[background], obs.depth[background])
+
+
+def test_a_contradicting_frame_restarts_the_history():
+    from staxbt.perception.occupancy import history
+
+    first = np.array([0.5, 0.5, 0.0, 0.0])
+    assert np.array_equal(history(first, np.array([0.0, 0.5, 0.5, 0.0])), [0, 0.5, 0, 0])
+    # Nothing left possible by the minimum: the frame wins over the history.
+    assert np.array_equal(history(first, np.array([0.0, 0.0, 0.5, 0.5])), [0, 0, 0.5, 0.5])
+    assert np.array_equal(history(None, first), first)
+
+
+class _OneBlindFrame(FossRobot):
+    """A foss robot whose second frame has no depth; the others are fine."""
+
+    frames = 0
+
+    def observe(self) -> Observation:
+        frame = super().observe()
+        self.frames += 1
+        if self.frames != 2:
+            return frame
+        return dataclasses.replace(frame, depth=np.full(frame.depth.shape, np.nan, np.float32))
+
+
+def test_a_tree_can_look_again_after_a_blind_frame(tmp_path):
+    from staxbt.bt.trial import DEFAULT_TREE, run_tree_trial
+
+    xml = DEFAULT_TREE.read_text().replace(
+        '<Perceive name="look again" belief="{belief}"/>',
+        '<RetryUntilSuccessful num_attempts="3">'
+        '<Perceive name="look again" belief="{belief}"/></RetryUntilSuccessful>')
+    assert "RetryUntilSuccessful num_attempts" in xml
+    tree = tmp_path / "retry.xml"
+    tree.write_text(xml)
+    scene = generated(10, 1, 3)[0]
+    plain = run_tree_trial(_OneBlindFrame(DEFAULT, scene), DEFAULT, scene, horizon=20)
+    assert not plain.success and plain.failure.startswith("no usable depth")
+    robot = _OneBlindFrame(DEFAULT, scene)
+    patient = run_tree_trial(robot, DEFAULT, scene, tree, horizon=20)
+    assert patient.success and robot.frames > 2

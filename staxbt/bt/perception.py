@@ -27,7 +27,9 @@ class Perceive(PortBehaviour):
 
     KIND = NodeKind.ACTION
     DESCRIPTION = "Observe through the robot's camera and update the belief."
-    PORTS = (inout_port("belief", "Belief", description="the belief, updated in place"),)
+    PORTS = (inout_port("belief", "Belief", description="the belief, updated in place"),
+             output_port("error", "str", default="{failure}",
+                         description="why the frame could not be used (no usable depth)"))
 
     def __init__(self, name: str, context: TrialContext) -> None:
         super().__init__(name)
@@ -39,6 +41,7 @@ class Perceive(PortBehaviour):
         try:
             belief = perceive(self.context.robot.observe(), self.context.config, previous)
         except NoUsableDepthError as exc:  # the tree decides what to do about a blind frame
+            self.set_output("error", str(exc))
             self.feedback_message = str(exc)
             return Status.FAILURE
         self.set_output("belief", belief)

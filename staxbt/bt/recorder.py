@@ -8,7 +8,9 @@ Channels (JSON messages, one JSON schema each):
   parent reset in the same tick is kept — its feedback message and XML line, and the
   blackboard keys that changed;
 * ``/camera/rgb`` (foxglove.CompressedImage), ``/camera/depth`` and ``/camera/segmentation``
-  (foxglove.RawImage), ``/camera/info``: each new observation;
+  (foxglove.RawImage), ``/camera/info``: each new observation, as perception used it (the
+  depth restored when it came from a noisy camera); ``/camera/depth_raw`` (foxglove.RawImage):
+  the depth as such a camera delivered it;
 * ``/belief``: the occupancy distributions and their history, the visibility, the objects;
 * ``/policy/ranked``, ``/motion/plan``, ``/step``: rankings, motion plans, and each executed
   step's action, outcome, visibility and timings.
@@ -57,6 +59,7 @@ TOPICS = {
     "/trial/start": "staxbt.TrialStart", "/trial/end": "staxbt.TrialEnd",
     "/bt/tick": "staxbt.Tick", "/camera/rgb": "foxglove.CompressedImage",
     "/camera/depth": "foxglove.RawImage", "/camera/segmentation": "foxglove.RawImage",
+    "/camera/depth_raw": "foxglove.RawImage",
     "/camera/info": "staxbt.CameraInfo", "/belief": "staxbt.Belief",
     "/policy/ranked": "staxbt.Ranking", "/motion/plan": "staxbt.MotionPlan",
     "/step": "staxbt.Step", "/robot/outcome": "staxbt.Outcome",
@@ -204,6 +207,8 @@ class Recorder:
         """What a node produced during the tick (a :class:`TrialContext` listener)."""
         if event == "belief":
             self.observation(value.observation)
+            if value.delivered is not None:
+                self.delivered_depth(value.delivered)
             self.belief(value)
         elif event == "ranked":
             self.write("/policy/ranked", {"count": len(value),
@@ -218,6 +223,18 @@ class Recorder:
             self.write("/motion/plan", {"action": action_json(value.action),
                                         "duration": value.duration,
                                         "segments": _segments(value.plan)})
+
+    def delivered_depth(self, obs: Observation) -> None:
+        """The depth as the camera delivered it (16UC1 millimetres or 32FC1 metres), beside
+        the restored depth perception used."""
+        h, w = obs.depth.shape
+        mm = np.issubdtype(obs.depth.dtype, np.integer)
+        data = obs.depth.astype("<u2" if mm else "<f4")
+        self.write("/camera/depth_raw", {"timestamp": _stamp(time.perf_counter() - self._start),
+                                         "frame_id": "camera", "width": w, "height": h,
+                                         "encoding": "16UC1" if mm else "32FC1",
+                                         "step": (2 if mm else 4) * w,
+                                         "data": _b64(data.tobytes())})
 
     def observation(self, obs: Observation) -> None:
         stamp = _stamp(time.perf_counter() - self._start)

@@ -37,6 +37,7 @@ class Belief:
     occupancy: MappingProxyType  # aspect ratio -> Occupancy (P_t, this observation)
     history: MappingProxyType  # aspect ratio -> 1-D P'_t
     target_ratio: float
+    delivered: Observation | None = None  # the camera's own frame, when it had to be restored
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -77,7 +78,8 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
     return Belief(step=previous.step + 1 if previous else 0, observation=frame,
                   objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
                   occupancy=MappingProxyType(occupancy),
-                  history=MappingProxyType(hist), target_ratio=ratio)
+                  history=MappingProxyType(hist), target_ratio=ratio,
+                  delivered=observation if restored else None)
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:

@@ -10,6 +10,12 @@ grown to the smallest size the config allows), and ``outer``, certainly containi
 hidden behind a nearer object extends to the largest size the config allows). Collision checks
 use ``outer``, stacking onto an object uses ``inner``, so generated actions stay safe for every
 object consistent with the observation. This is what policies may know: never the true state.
+
+Those guarantees hold on exact frames. On a real camera's frames, restored by
+:mod:`staxbt.perception.depth`, they become rates, measured by ``benchmarks/
+bench_perception.py --sensor carmine`` (the README gives them): the estimates take the
+restoration's shapes and allow the sensor's slack, but a restoration's slip can still leave an
+outer prism a little short of the object.
 """
 
 from __future__ import annotations
