@@ -5,6 +5,7 @@
     python -m staxbt.debug trial.mcap --step          # walk the ticks: n, p, <number>, q
     python -m staxbt.debug trial.mcap --export out/   # a PNG per step and an HTML page
     python -m staxbt.debug trial.mcap --replay        # run it again; are the ticks the same?
+    python -m staxbt.debug trial.mcap --recover fixed.mcap  # a complete, indexed copy
 
 Statuses: ✔ success, ✘ failure, ⟳ running, ∅ halted (reset), · not ticked.
 """
@@ -25,6 +26,7 @@ from staxbt.bt.recorder import (
     action_from_json,
     decode_image,
     read_recording,
+    write_recording,
 )
 from staxbt.bt.trial import run_tree_trial
 from staxbt.cli import CliError, register_bad_input, run_cli
@@ -168,8 +170,14 @@ show();</script></body></html>
 
 
 def replay(rec: Recording) -> int:
-    """Run the recorded trial again and compare the ticks; 0 when they are the same."""
+    """Run the recorded trial again and compare the ticks; 0 when they are the same.
+
+    An incomplete recording (its trial was killed) is compared as far as it goes.
+    """
     start = rec.start
+    if not rec.complete:
+        print(f"replay: the recording is incomplete (the trial did not end: it holds "
+              f"{len(rec.ticks)} ticks); comparing those")
     config = _config(rec)
     scene = parse_scene(start["scene"], "recording", config.shelf)
     robot = make_robot(start["robot"], config, scene)
@@ -180,9 +188,13 @@ def replay(rec: Recording) -> int:
         run_tree_trial(robot, config, scene, tree, horizon=start["horizon"],
                        seed=start["seed"], policy=start.get("policy"), record=again_path)
         again = read_recording(again_path)
-    first = _first_difference(rec, again)
+    first = _first_difference(rec, again, whole=rec.complete)
     if first is None:
-        print(f"replay: the same {len(rec.ticks)} ticks came out (deterministic)")
+        if rec.complete:
+            print(f"replay: the same {len(rec.ticks)} ticks came out (deterministic)")
+        else:
+            print(f"replay: the {len(rec.ticks)} recorded ticks came out the same; the replay "
+                  f"went on to {len(again.ticks)}")
         return 0
     print(f"replay: tick {first} differs:\n  recorded: {_statuses(rec, first)}\n"
           f"  replayed: {_statuses(again, first)}")
@@ -200,13 +212,26 @@ def _statuses(rec: Recording, k: int) -> str:
     return ", ".join(f"{n['name']}={n['status']}" for n in tick["nodes"])
 
 
-def _first_difference(a: Recording, b: Recording) -> int | None:
+def _first_difference(a: Recording, b: Recording, whole: bool = True) -> int | None:
+    """The first tick where ``b`` differs from ``a``; with ``whole`` False, ``a`` is a prefix
+    (a killed trial's) and ``b`` may go on past its end."""
     for ta, tb in zip(a.ticks, b.ticks, strict=False):
         if _tick_key(ta) != _tick_key(tb):
             return ta["tick"]
-    if len(a.ticks) != len(b.ticks):
+    if len(a.ticks) > len(b.ticks) or (whole and len(a.ticks) != len(b.ticks)):
         return min(len(a.ticks), len(b.ticks)) + 1
     return None
+
+
+def recover(rec: Recording, source: Path, out: Path) -> int:
+    """Write a complete, indexed copy of a recording (one a crash cut short, typically)."""
+    if out.resolve() == source.resolve():
+        raise CliError(f"--recover: {out} is the recording itself; write the copy elsewhere")
+    copied = write_recording(rec, out)
+    state = "complete" if rec.complete else "incomplete: its trial did not end"
+    print(f"recovered {copied} messages ({len(rec.ticks)} ticks) of {source} ({state}) "
+          f"into {out}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -218,6 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--step", action="store_true", help="step through the ticks")
     group.add_argument("--export", type=Path, metavar="DIR", help="PNG per step + HTML page")
     group.add_argument("--replay", action="store_true", help="re-run and compare the ticks")
+    group.add_argument("--recover", type=Path, metavar="OUT",
+                       help="write a complete, indexed copy of a (crash-truncated) recording")
     return parser
 
 
@@ -235,6 +262,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return export(rec, args.export)
         if args.replay:
             return replay(rec)
+        if args.recover:
+            return recover(rec, args.file, args.recover)
         print(summary(rec))
         return 0
 

@@ -15,9 +15,11 @@ Channels (JSON messages, one JSON schema each):
 * ``/policy/ranked``, ``/motion/plan``, ``/step``: rankings, motion plans, and each executed
   step's action, outcome, visibility and timings.
 
-Records are written unchunked and flushed after every tick, so a crash leaves a file holding
-every tick completed so far; :func:`read_recording` reads such a truncated file too. Ctrl-C
-closes the file properly (the run command calls :meth:`Recorder.close`).
+Records are written unchunked and committed after every tick together with a provisional end
+of file (:mod:`staxbt.bt.tailfile`), so the file on disk is at every moment one that any MCAP
+reader opens, holding every tick completed so far, even after a SIGKILL. :func:`read_recording`
+also reads a file torn some other way. Ctrl-C and SIGTERM close the file properly (the run
+command calls :meth:`Recorder.close`).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 import py_trees
@@ -39,6 +41,7 @@ from mcap.writer import CompressionType, Writer
 from PIL import Image
 
 from staxbt.bt.loader import LoadedTree
+from staxbt.bt.tailfile import CommittedFile
 from staxbt.perception.belief import Belief
 from staxbt.render.observation import Observation
 from staxbt.robots.base import Outcome
@@ -137,7 +140,7 @@ class Recorder:
 
     path: Path
     loaded: LoadedTree
-    _handle: IO[bytes] | None = None
+    _handle: CommittedFile | None = None
     _writer: Writer | None = None
     _channels: dict[str, int] = field(default_factory=dict)
     _visitor: _StatusVisitor = field(default_factory=_StatusVisitor)
@@ -148,17 +151,10 @@ class Recorder:
 
     def open(self, start: dict) -> None:
         # Kept open across ticks and closed by close(): no context manager can span the trial.
-        self._handle = Path(self.path).open("wb")  # noqa: SIM115
+        self._handle = CommittedFile(self.path)
         self._writer = Writer(self._handle, compression=CompressionType.NONE, use_chunking=False)
         self._writer.start(profile=PROFILE, library="staxbt")
-        schemas = {}
-        for topic, schema in TOPICS.items():
-            if schema not in schemas:
-                body = _IMAGE_SCHEMAS.get(schema, {"type": "object"})
-                schemas[schema] = self._writer.register_schema(
-                    name=schema, encoding="jsonschema", data=json.dumps(body).encode())
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=schemas[schema])
+        self._channels = _register(self._writer)
         self.loaded.tree.visitors.append(self._visitor)
         self.write("/trial/start", start)
         self._flush()
@@ -173,8 +169,8 @@ class Recorder:
                                  data=json.dumps(message, default=str).encode())
 
     def _flush(self) -> None:
-        if self._handle is not None:
-            self._handle.flush()
+        if self._handle is not None and not self._closed:
+            self._handle.commit()
 
     # --- per tick ---------------------------------------------------------------------------
 
@@ -345,7 +341,42 @@ def read_recording(path: str | Path) -> Recording:
         pass  # a record cut short: everything before it is kept
     if "/trial/start" not in messages:
         raise RecordingError(f"{path}: not a staxbt recording (no /trial/start message)")
-    return Recording(messages, complete)
+    # A killed trial's file ends in a provisional footer: complete only if the trial ended.
+    return Recording(messages, complete and "/trial/end" in messages)
+
+
+def write_recording(rec: Recording, path: str | Path) -> int:
+    """Write ``rec`` as a complete, chunked and indexed MCAP file; the number of messages.
+
+    Messages keep their topics, schemas and times (from each message's ``t``) and go out in
+    time order.
+    """
+    order = sorted(((m.get("t", 0.0), i, topic, m) for topic, ms in rec.messages.items()
+                    if topic in TOPICS for i, m in enumerate(ms)), key=lambda x: (x[0], x[1]))
+    with Path(path).open("wb") as handle:
+        writer = Writer(handle, compression=CompressionType.NONE, chunk_size=256 * 1024)
+        writer.start(profile=PROFILE, library="staxbt")
+        channels = _register(writer)
+        for t, _, topic, message in order:
+            ns = int(float(t) * 1e9)
+            writer.add_message(channels[topic], log_time=ns, publish_time=ns,
+                               data=json.dumps(message, default=str).encode())
+        writer.finish()
+    return len(order)
+
+
+def _register(writer: Writer) -> dict[str, int]:
+    """Register every topic's schema and channel; topic -> channel id."""
+    schemas: dict[str, int] = {}
+    channels = {}
+    for topic, schema in TOPICS.items():
+        if schema not in schemas:
+            body = _IMAGE_SCHEMAS.get(schema, {"type": "object"})
+            schemas[schema] = writer.register_schema(
+                name=schema, encoding="jsonschema", data=json.dumps(body).encode())
+        channels[topic] = writer.register_channel(
+            topic=topic, message_encoding="json", schema_id=schemas[schema])
+    return channels
 
 
 def _records(data: bytes) -> Iterator[Any]:
