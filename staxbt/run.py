@@ -20,7 +20,13 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from staxbt.bt.loader import TreeLoadError
-from staxbt.bt.trial import DEFAULT_TREE, StepReport, run_tree_trial
+from staxbt.bt.trial import (
+    DEFAULT_TREE,
+    StepReport,
+    TrialResult,
+    load_trial_tree,
+    run_tree_trial,
+)
 from staxbt.cli import (
     CliError,
     add_config_argument,
@@ -99,6 +105,7 @@ def _main(args: argparse.Namespace) -> int:
     if args.max_steps is not None and args.max_steps < 1:
         raise CliError(f"--max-steps must be at least 1, got {args.max_steps}")
     scene = _scene(args, config)
+    load_trial_tree(args.tree, None)  # a bad tree is refused before anything is printed or run
     robot = make_robot(args.robot, config, scene)
     horizon = args.max_steps or (config.episode.hardware_horizon if args.robot == "fetch"
                                  else config.horizon(scene.n_objects))
@@ -114,11 +121,21 @@ def _main(args: argparse.Namespace) -> int:
         f"FAILURE: {result.failure}"
     print(f"{verdict} after {result.steps} step(s), {result.ticks} ticks, {result.wall_s:.1f} s"
           + (f"; recorded to {args.record}" if args.record else ""))
-    if config.sensor.model != "ideal" and hasattr(robot, "true_visibility"):
-        # The verdict is the robot's, from what its camera showed; the simulator knows better.
-        print(f"(the simulator's exact visibility: {robot.true_visibility():.2f}; the verdict "
-              f"came from the {config.sensor.model} camera's frames)")
+    print(_ending(result, config))
     return 0 if result.success else EXIT_FAILED
+
+
+def _ending(result: TrialResult, config: Config) -> str:
+    """The visibility the verdict rests on, the simulator's where it knows better, and what
+    the tree itself said."""
+    v = config.episode.visibility_threshold
+    seen = "never perceived" if result.visibility is None else f"{result.visibility:.2f}"
+    parts = [f"visibility {seen} (V = {v:g})"]
+    if result.true_visibility is not None and config.sensor.model != "ideal":
+        # The verdict is the robot's, from its camera's frames; the simulator knows better.
+        parts.append(f"the simulator's exact visibility {result.true_visibility:.2f}")
+    parts.append(f"the tree's root: {result.tree_status}")
+    return "  " + "; ".join(parts)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

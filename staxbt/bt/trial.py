@@ -40,6 +40,13 @@ class StepReport:
 
 @dataclass
 class TrialResult:
+    """How a trial ended: the trial's verdict, not the tree's.
+
+    ``success`` holds when the target's estimated visibility reaches V at the end within the
+    horizon; ``tree_status`` is what the tree's root said, ``visibility`` and (where a simulator
+    knows it) ``true_visibility`` the target's at the end.
+    """
+
     success: bool
     steps: int
     failure: str
@@ -47,6 +54,9 @@ class TrialResult:
     wall_s: float
     reports: list[StepReport] = field(default_factory=list)
     interrupted: bool = False
+    tree_status: str = ""
+    visibility: float | None = None
+    true_visibility: float | None = None
 
 
 def _seed_blackboard(values: dict) -> None:
@@ -105,6 +115,7 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
     watcher = _StepWatcher(result, recorder, on_step)
     context.listeners.append(watcher.on_event)
     start = time.perf_counter()
+    past_horizon = False
     try:
         while result.ticks < MAX_TICKS:
             loaded.tree.tick()
@@ -114,21 +125,52 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
             watcher.check()
             if loaded.root.status != Status.RUNNING:
                 break
+            if result.steps > horizon:  # the runner keeps the horizon, whatever the tree does
+                past_horizon = True
+                loaded.root.stop(Status.INVALID)
+                break
     except KeyboardInterrupt:
         result.interrupted = True
         raise
     finally:
         result.wall_s = time.perf_counter() - start
-        result.success = loaded.root.status == Status.SUCCESS and not result.interrupted
-        result.failure = "" if result.success else (
-            "interrupted" if result.interrupted else _get("failure", "") or
-            "the tree failed")
+        _judge(result, loaded.root.status, robot, threshold, horizon, past_horizon)
         if recorder:
             recorder.close({"verdict": "success" if result.success else "failure",
                             "steps": result.steps, "failure": result.failure,
                             "ticks": result.ticks, "wall_s": result.wall_s,
                             "interrupted": result.interrupted})
     return result
+
+
+def _judge(result: TrialResult, status: Status, robot: Robot, threshold: float, horizon: int,
+           past_horizon: bool) -> None:
+    """The trial's verdict: the target's visibility against V at the end, within the horizon;
+    the tree's own status goes beside it."""
+    result.tree_status = status.name
+    belief = _get("belief")
+    result.visibility = getattr(belief, "visibility", None)
+    true_visibility = getattr(robot, "true_visibility", None)
+    if true_visibility is not None:
+        result.true_visibility = true_visibility()
+    revealed = result.visibility is not None and result.visibility >= threshold
+    result.success = (revealed and not result.interrupted and not past_horizon
+                      and result.steps <= horizon)
+    if result.success:
+        result.failure = ""
+    elif result.interrupted:
+        result.failure = "interrupted"
+    elif past_horizon or result.steps > horizon:
+        result.failure = f"the tree went on past the horizon of {horizon} steps"
+    elif status != Status.SUCCESS and _get("failure", ""):
+        result.failure = _get("failure")  # the tree said why it failed
+    elif result.visibility is None:
+        result.failure = f"the tree ended ({status.name}) without ever perceiving the shelf"
+    elif status == Status.SUCCESS:
+        result.failure = (f"the tree succeeded, but the target is not revealed (visibility "
+                          f"{result.visibility:.2f} < V = {threshold:g})")
+    else:
+        result.failure = _get("failure", "") or "the tree failed"
 
 
 class _StepWatcher:
