@@ -369,15 +369,23 @@ def _main(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     preset = PRESETS.get(args.preset, {})
     policies_text = args.policies or preset.get("policies")
-    objects_text = args.objects or preset.get("objects")
-    if not policies_text or not objects_text:
-        raise CliError("give --preset, or both --policies and --objects")
+    if not policies_text:
+        raise CliError("give --preset, or --policies (and --objects or --scenes)")
     policies = [_policy_name(p) for p in split_policies(policies_text)]
-    objects = _int_list(objects_text, "objects")
-    trials = args.trials or preset.get("trials", 100)
+    trials = args.trials if args.trials is not None else preset.get("trials", 100)
     if trials < 1 or args.workers < 1:
-        raise CliError("--trials and --workers must be at least 1")
+        raise CliError(f"--trials and --workers must be at least 1, got {trials} and "
+                       f"{args.workers}")
     scenes = _load_scene_file(args.scenes, config) if args.scenes else None
+    objects_text = args.objects or preset.get("objects")
+    if not objects_text and scenes is None:
+        raise CliError("give --objects (or --scenes, whose object counts are then used)")
+    objects = _int_list(objects_text, "objects") if objects_text else sorted(scenes)
+    if scenes is not None:
+        missing = [n for n in objects if n not in scenes]
+        if missing:
+            raise CliError(f"--scenes {args.scenes}: holds no scene of {missing} object(s); it "
+                           f"holds scenes of {sorted(scenes)} objects")
     _check_manifest(args.out, _manifest(args, config))
     jobs = _jobs(policies, objects, trials, scenes)
     start = time.perf_counter()

@@ -41,6 +41,28 @@ SENSOR_MODELS = ("ideal", "carmine", "l515")
 
 
 @dataclass(frozen=True)
+class Limits:
+    """Bounds on inputs that would otherwise cost unbounded memory or time (not tunable in
+    TOML: a config cannot lift them). Each says why."""
+
+    scene_file_bytes: int = 64 * 2**20  # 10 000 scenes of 20 objects take about 30 MiB
+    tree_file_bytes: int = 4 * 2**20  # the project's trees are under 4 KiB
+    tree_nodes: int = 20_000  # nodes in one tree file; each costs a py_trees behaviour
+    tree_depth: int = 200  # nesting of XML elements; the loader recurses per level
+    config_file_bytes: int = 2**20
+    min_size: float = 1e-4  # m: the scene files' resolution (0.1 mm)
+    length: float = 100.0  # m: no shelf, object or position is larger
+    bins: int = 64  # [actions] bins: (2 + B) N + N^2 actions are generated per step
+    poses: int = 200_000  # occupancy grid poses: (width / step_x) (depth / step_y)
+    rollouts: int = 100_000  # MCTSSS m per decision (the paper's 500 takes ~0.2 s)
+    mcts_depth: int = 10  # MCTSSS k: the tree grows as (actions)^k
+    horizon: int = 10_000  # steps of one episode
+
+
+LIMITS = Limits()
+
+
+@dataclass(frozen=True)
 class ShelfConfig:
     """Shelf interior (metres)."""
 
@@ -322,11 +344,19 @@ class Config:
     def load(cls, path: str | Path) -> Config:
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text())
+            if path.stat().st_size > LIMITS.config_file_bytes:
+                raise ConfigError(f"{path}: larger than a config file may be "
+                                  f"({LIMITS.config_file_bytes // 1024} KiB)")
+            data = tomllib.loads(path.read_bytes().decode("utf-8"))
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): a config is TOML"
+                              ) from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        except RecursionError:
+            raise ConfigError(f"{path}: nested too deeply to be a config") from None
         return cls.from_dict(data, source=str(path))
 
     @classmethod
@@ -475,12 +505,79 @@ def validate(config: Config, source: str = "config") -> None:
         if not 0 <= dynamic <= static:
             fail(f"[sim] {name}", f"must be [static, dynamic] with 0 <= dynamic <= static, "
                  f"got [{static}, {dynamic}]")
+    _validate_limits(config, fail)
+    _validate_physics(config, fail)
     _validate_sensor(config, fail)
     _validate_camera_sees_shelf(config, fail)
     _validate_target_fits(config, fail)
 
 
 Fail = typing.Callable[..., typing.NoReturn]
+
+
+def _validate_limits(config: Config, fail: Fail) -> None:
+    """What would cost unbounded memory or time (the bounds are :data:`LIMITS`')."""
+    if config.actions.bins > LIMITS.bins:
+        fail("[actions] bins", f"must be at most {LIMITS.bins}, got {config.actions.bins}")
+    t = config.target
+    nx = (config.shelf.width - t.width) / config.occupancy.pose_step_x + 1
+    ny = (config.shelf.depth - t.depth) / config.occupancy.pose_step_y + 1
+    if nx * ny > LIMITS.poses:
+        fail("[occupancy] pose_step_x/pose_step_y", f"make a grid of {nx * ny:.3g} target "
+             f"poses; at most {LIMITS.poses} (e.g. steps of 5 mm x 1 cm)")
+    p = config.policy
+    if p.mcts_rollouts > LIMITS.rollouts or p.mcts_depth > LIMITS.mcts_depth:
+        fail("[policy] mcts_depth/mcts_rollouts", f"at most {LIMITS.mcts_depth} and "
+             f"{LIMITS.rollouts}, got {p.mcts_depth} and {p.mcts_rollouts}")
+    e = config.episode
+    if max(e.hardware_horizon, e.horizon_per_object * 20) > LIMITS.horizon:
+        fail("[episode] horizon", f"at most {LIMITS.horizon} steps")
+    for section in ("shelf", "target"):
+        for f in dataclasses.fields(getattr(config, section)):
+            value = getattr(getattr(config, section), f.name)
+            if isinstance(value, float) and abs(value) > LIMITS.length:
+                fail(f"[{section}] {f.name}", f"{value} m is larger than any shelf "
+                     f"(at most {LIMITS.length} m)")
+
+
+def _validate_physics(config: Config, fail: Fail) -> None:
+    """Values with no physical sense (a negative density, a 10 s physics step)."""
+    o, sim, m = config.objects, config.sim, config.motion
+    if not (o.density > 0 and math.isfinite(o.density)):
+        fail("[objects] density", f"must be a positive number (kg/m^3), got {o.density}")
+    if not (math.isfinite(o.min_gap) and 0 <= o.min_gap < config.shelf.width):
+        fail("[objects] min_gap", f"must be a finite number in [0, shelf width), got "
+             f"{o.min_gap}")
+    lo, hi = o.forbidden_hue
+    if not 0 <= lo <= hi <= 360:
+        fail("[objects] forbidden_hue", f"must be [lo, hi] degrees with 0 <= lo <= hi <= 360, "
+             f"got [{lo}, {hi}]")
+    if not 0 < sim.timestep <= 0.01:
+        fail("[sim] timestep", f"must lie in (0, 0.01] s (PhysX is stable at a few ms), got "
+             f"{sim.timestep}")
+    if not 0 < sim.settle_time <= 10:
+        fail("[sim] settle_time", f"must lie in (0, 10] s, got {sim.settle_time}")
+    if not 0 < m.approach_distance <= 0.5:
+        fail("[motion] approach_distance", f"must lie in (0, 0.5] m, got "
+             f"{m.approach_distance}")
+    reach = config.shelf.width / 2 + 0.5  # the arm reaches about 1 m; a station stays near
+    for x in sim.base_stations:
+        if not (math.isfinite(x) and abs(x) <= reach):
+            fail("[sim] base_stations", f"a station must stand within {reach:g} m of the "
+                 f"shelf's centre, got {x}")
+    if not 0.3 <= sim.base_y <= 2.0:
+        fail("[sim] base_y", f"must lie in [0.3, 2] m in front of the shelf, got {sim.base_y}")
+    if not 0 <= sim.shelf_elevation <= 2.0:
+        fail("[sim] shelf_elevation", f"must lie in [0, 2] m, got {sim.shelf_elevation}")
+    for section, name in (("shelf", "color"), ("target", "color")):
+        rgb = getattr(getattr(config, section), name)
+        if not all(0 <= c <= 255 for c in rgb):
+            fail(f"[{section}] {name}", f"must be [r, g, b] in 0-255, got {list(rgb)}")
+    for name in ("hsv_low", "hsv_high"):
+        h, sat, v = getattr(config.target, name)
+        if not (0 <= h <= 179 and 0 <= sat <= 255 and 0 <= v <= 255):
+            fail(f"[target] {name}", f"must be OpenCV HSV (H 0-179, S and V 0-255), got "
+                 f"{[h, sat, v]}")
 
 
 def _validate_sensor(config: Config, fail: Fail) -> None:

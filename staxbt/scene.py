@@ -57,7 +57,16 @@ def _check(args: argparse.Namespace, config: Config) -> int:
     return 0
 
 
+def _picture_out(args: argparse.Namespace) -> None:
+    """A picture goes to a .png file, drawn at a sane scale: refused before any work."""
+    if args.out.suffix.lower() != ".png":
+        raise CliError(f"--out {args.out}: pictures are written as PNG; name a .png file")
+    if not 1 <= args.scale <= 8:
+        raise CliError(f"--scale must lie in 1..8, got {args.scale}")
+
+
 def _render(args: argparse.Namespace, config: Config) -> int:
+    _picture_out(args)
     scene = load_scene(args.file, args.index, config.shelf)
     camera = Camera.from_config(config.camera)
     rendering = render_state(scene.state, camera)
@@ -89,6 +98,7 @@ def _sensor_panels(exact: Observation, scene: Scene, config: Config) -> list[np.
 def _belief(args: argparse.Namespace, config: Config) -> int:
     from staxbt.actions.overlay import belief_overlay_for_scene
 
+    _picture_out(args)
     scene = load_scene(args.file, args.index, config.shelf)
     save_png(belief_overlay_for_scene(scene, config, scale=args.scale), args.out)
     print(_describe(args.index, scene, config))

@@ -67,6 +67,7 @@ from staxbt.bt.ports import (
     parse_reference,
 )
 from staxbt.bt.registry import NodeModel, NodeRegistry
+from staxbt.config import LIMITS
 
 FORMAT_VERSION = "4"
 # BT.CPP pre/post-condition scripts: staxbt has no script engine.
@@ -110,8 +111,19 @@ def parse_xml(data: str | bytes, file: str = TEXT_LABEL) -> XmlElement:
     stack: list[XmlElement] = []
     roots: list[XmlElement] = []
 
+    count = 0
+
     def start(tag: str, attrs: dict[str, str]) -> None:
-        element = XmlElement(tag, dict(attrs), parser.CurrentLineNumber)
+        nonlocal count
+        count += 1
+        line = parser.CurrentLineNumber
+        if len(stack) >= LIMITS.tree_depth:
+            raise TreeLoadError(file, line, f"elements nest deeper than {LIMITS.tree_depth}",
+                                "flatten the tree, or split it into SubTrees")
+        if count > LIMITS.tree_nodes:
+            raise TreeLoadError(file, line, f"more than {LIMITS.tree_nodes} elements",
+                                "a tree this large is not a task's logic; split it or use loops")
+        element = XmlElement(tag, dict(attrs), line)
         (stack[-1].children if stack else roots).append(element)
         stack.append(element)
 
@@ -187,6 +199,10 @@ def _read(source: str | Path) -> tuple[str, str | bytes]:
         return TEXT_LABEL, source
     path = Path(source)
     try:
+        if path.stat().st_size > LIMITS.tree_file_bytes:
+            raise TreeLoadError(str(path), None, f"the file is larger than a tree may be "
+                                f"({LIMITS.tree_file_bytes // 2**20} MiB)",
+                                "a tree this large is not a task's logic; split it")
         return str(path), path.read_bytes()
     except OSError as error:
         raise TreeLoadError(str(path), None, f"cannot read the tree file ({error.strerror})",
@@ -502,6 +518,7 @@ class _Planner:
         self.uses: dict[str, list[_Use]] = {}
         self.seeds: dict[str, tuple[str, int]] = {}
         self._namespaces: set[str] = set()
+        self._expanded = 0  # nodes planned, SubTrees expanded: a few lines can mean millions
 
     def plan(self) -> _Spec:
         assert self.doc.main_id is not None  # pass 1 reported a missing main tree
@@ -514,6 +531,11 @@ class _Planner:
         return spec
 
     def _node(self, element: XmlElement, scope: _Scope, path: str, tree_id: str) -> _Spec:
+        self._expanded += 1
+        if self._expanded > LIMITS.tree_nodes:
+            raise TreeLoadError(self.doc.file, element.line, f"the SubTrees expand to more "
+                                f"than {LIMITS.tree_nodes} nodes",
+                                "use fewer SubTree instances of large trees, or loops")
         if element.tag == "SubTree":
             return self._subtree(element, scope, path, tree_id)
         type_name = _type_name(element)
@@ -632,13 +654,22 @@ def _analyse(source: str | Path, registry: NodeRegistry,
         analysis.problems.append(error)
         return analysis, None
     analysis.main_tree_id, analysis.tree_ids = doc.main_id, tuple(doc.trees)
-    _NodeChecker(registry, doc, analysis.problems, analysis.warnings).check_all()
-    _check_cycles(doc, analysis.problems)
     plan = None
-    if not analysis.problems:
-        planner = _Planner(registry, doc, blackboard_root, analysis.problems)
-        root = planner.plan()
-        plan = _Plan(root, {key: value for key, (value, _line) in planner.seeds.items()})
+    try:
+        _NodeChecker(registry, doc, analysis.problems, analysis.warnings).check_all()
+        _check_cycles(doc, analysis.problems)
+        if not analysis.problems:
+            planner = _Planner(registry, doc, blackboard_root, analysis.problems)
+            root = planner.plan()
+            plan = _Plan(root, {key: value for key, (value, _line) in planner.seeds.items()})
+    except TreeLoadError as error:
+        analysis.problems.append(error)
+        plan = None
+    except RecursionError:
+        analysis.problems.append(TreeLoadError(
+            analysis.file, None, "SubTrees nest too deeply (a chain of SubTrees within "
+            "SubTrees)", f"keep the nesting, SubTrees included, under {LIMITS.tree_depth}"))
+        plan = None
     analysis.problems = _unique_sorted(analysis.problems)
     return analysis, plan
 

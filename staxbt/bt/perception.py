@@ -58,7 +58,7 @@ class TargetVisible(PortBehaviour):
     KIND = NodeKind.CONDITION
     DESCRIPTION = "SUCCESS when the belief's target visibility reaches the threshold."
     PORTS = (input_port("belief", "Belief", description="the current belief"),
-             input_port("threshold", "float", default=0.8, minimum=0.0,
+             input_port("threshold", "float", default=0.8, minimum=0.0, maximum=1.0,
                         description="visibility V that counts as revealed"))
 
     def update(self) -> Status:

@@ -26,7 +26,7 @@ import enum
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from difflib import get_close_matches
 from types import MappingProxyType
 from typing import Any, ClassVar
@@ -102,6 +102,9 @@ class Port:
         minimum: smallest accepted number, for ``int`` and ``float`` ports.
         literal_is_key: a literal value names a blackboard key (BT.CPP SetBlackboard's
             ``output_key="answer"``) instead of being a value.
+        maximum: largest accepted number, for ``int`` and ``float`` ports.
+        check: validates a converted literal (a policy spec), raising :class:`PortValueError`;
+            ``trees check`` and the loader run it, so a bad literal is refused at load.
     """
 
     name: str
@@ -111,6 +114,8 @@ class Port:
     description: str = ""
     minimum: int | float | None = None
     literal_is_key: bool = False
+    maximum: int | float | None = None
+    check: Callable[[Any], None] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if not PORT_NAME_PATTERN.fullmatch(self.name) or self.name in RESERVED_ATTRIBUTES:
@@ -161,6 +166,13 @@ class Port:
         """Convert an XML literal to this port's type, or raise :class:`PortValueError`."""
         value = self._convert_text(text)
         self._check_minimum(value, text)
+        if self.maximum is not None and value > self.maximum:
+            raise PortValueError(
+                f"port '{self.name}' must be at most {format_value(self.maximum)}, got {text!r}",
+                f"use a value <= {format_value(self.maximum)}",
+            )
+        if self.check is not None:
+            self.check(value)
         return value
 
     def _convert_text(self, text: str) -> Any:
@@ -227,9 +239,12 @@ _TYPE_EXAMPLES = {"int": "a whole number such as 3", "float": "a number such as 
 
 
 def input_port(name: str, type: str = "str", *, default: str | int | float | bool | None = None,
-               description: str = "", minimum: int | float | None = None) -> Port:
+               description: str = "", minimum: int | float | None = None,
+               maximum: int | float | None = None,
+               check: Callable[[Any], None] | None = None) -> Port:
     """Declare an input port (BT.CPP ``InputPort<T>``)."""
-    return Port(name, PortDirection.INPUT, type, default, description, minimum)
+    return Port(name, PortDirection.INPUT, type, default, description, minimum,
+                maximum=maximum, check=check)
 
 
 def output_port(name: str, type: str = "any", *, default: str | None = None,

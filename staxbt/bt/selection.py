@@ -17,7 +17,23 @@ import time
 from py_trees.common import Status
 
 from staxbt.bt.context import TrialContext
-from staxbt.bt.ports import NodeKind, PortBehaviour, inout_port, input_port, output_port
+from staxbt.bt.ports import (
+    NodeKind,
+    PortBehaviour,
+    PortValueError,
+    inout_port,
+    input_port,
+    output_port,
+)
+from staxbt.policies.base import PolicyError, parse_spec
+
+
+def _policy_spec(text: str) -> None:
+    """A literal policy is checked at load, as the benchmark checks its --policies."""
+    try:
+        parse_spec(text)
+    except PolicyError as exc:
+        raise PortValueError(f"port 'policy': {exc}", "e.g. darss or mctsss:k=2,m=500") from None
 
 
 class SelectAction(PortBehaviour):
@@ -26,7 +42,8 @@ class SelectAction(PortBehaviour):
     KIND = NodeKind.ACTION
     DESCRIPTION = "Rank the belief's actions with a policy (a registry name and parameters)."
     PORTS = (input_port("policy", "str", default="darss",
-                        description="policy, e.g. darss or mctsss:k=2,m=500"),
+                        description="policy, e.g. darss or mctsss:k=2,m=500",
+                        check=_policy_spec),
              input_port("belief", "Belief", description="the current belief"),
              output_port("ranked", "ActionList", description="the actions, best first"),
              output_port("decision_s", "float", description="seconds the ranking took"))

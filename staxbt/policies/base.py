@@ -8,6 +8,7 @@ the registry and may take parameters, written ``name:key=value,key=value``
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -31,7 +32,8 @@ class PolicyBase:
     camera: Camera
     params: dict[str, Any] = field(default_factory=dict)
     name: ClassVar[str] = ""
-    PARAMS: ClassVar[dict[str, tuple[type, Any, str]]] = {}  # name -> (type, default, doc)
+    # name -> (type, default, doc[, (min, max)])
+    PARAMS: ClassVar[dict[str, tuple]] = {}
 
     def __post_init__(self) -> None:
         self.reset()  # usable before an episode starts: as after reset(seed=0)
@@ -99,10 +101,15 @@ def parse_spec(text: str) -> PolicySpec:
             raise PolicyError(f"policy {name!r}: bad parameter {item!r}; parameters: {known}")
         kind = cls.PARAMS[key][0]
         try:
-            params.append((key, kind(value)))
+            number = kind(value)
         except ValueError:
             raise PolicyError(f"policy {name!r}: parameter {key} must be {kind.__name__}, "
-                              f"got {value!r}") from None
+                              f"got {value[:40]!r}") from None
+        lo, hi = cls.PARAMS[key][3] if len(cls.PARAMS[key]) > 3 else (-math.inf, math.inf)
+        if not lo <= number <= hi:  # NaN fails too
+            raise PolicyError(f"policy {name!r}: parameter {key} must lie in [{lo}, {hi}], "
+                              f"got {value[:40]}")
+        params.append((key, number))
     return PolicySpec(name, tuple(params))
 
 

@@ -39,6 +39,7 @@ import numpy as np
 
 from staxbt.actions.generate import generate_actions
 from staxbt.actions.planning import scene_from_belief
+from staxbt.config import LIMITS
 from staxbt.perception.belief import Belief
 from staxbt.perception.occupancy import DepthView, OccupancyModel, Tables, occupancy_model
 from staxbt.policies.base import PolicyBase, register
@@ -264,9 +265,11 @@ class Mctsss(PolicyBase):
 
     name = "mctsss"
     PARAMS: ClassVar[dict] = {
-        "k": (int, None, "k_max, the tree depth (default [policy] mcts_depth)"),
-        "m": (int, None, "M, the number of rollouts (default [policy] mcts_rollouts)"),
-        "gamma": (float, None, "discount (default [policy] mcts_gamma)"),
+        "k": (int, None, "k_max, the tree depth (default [policy] mcts_depth)",
+              (1, LIMITS.mcts_depth)),
+        "m": (int, None, "M, the number of rollouts (default [policy] mcts_rollouts)",
+              (1, LIMITS.rollouts)),
+        "gamma": (float, None, "discount (default [policy] mcts_gamma)", (0.0, 1.0)),
     }
 
     def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None:

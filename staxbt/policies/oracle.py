@@ -189,7 +189,8 @@ class Oracle(PolicyBase):
 
     name = "oracle"
     PARAMS: ClassVar[dict] = {
-        "depth": (int, None, "deepest plan searched (default [policy] oracle_max_depth)")}
+        "depth": (int, None, "deepest plan searched (default [policy] oracle_max_depth)",
+                  (1, 50))}
 
     def reset(self, truth: Callable[[], ShelfState] | None = None, seed: int = 0) -> None:
         super().reset(truth, seed)

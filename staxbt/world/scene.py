@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from staxbt.config import ShelfConfig
+from staxbt.config import LIMITS, ShelfConfig
 from staxbt.world.objects import FLOOR, SHAPES, ShelfObject
 from staxbt.world.state import ShelfState
 
@@ -100,16 +100,21 @@ def load_scenes(path: str | Path, shelf_defaults: ShelfConfig | None = None) -> 
     """Read and validate every scene of a .json or .jsonl file (all or nothing)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        size = path.stat().st_size
+        if size > LIMITS.scene_file_bytes:
+            raise SceneError(f"{path}: {size} bytes is larger than a scene file may be "
+                             f"({LIMITS.scene_file_bytes // 2**20} MiB)")
+        data = path.read_bytes()
     except OSError as exc:
         raise SceneError(f"{path}: cannot read: {exc.strerror}") from None
     defaults = shelf_defaults or ShelfConfig()
     if path.suffix == ".json":
-        return [_parse_scene(text, f"{path}", defaults)]
+        return [_parse_scene(_utf8(data, f"{path}"), f"{path}", defaults)]
     scenes = []
-    for number, line in enumerate(text.splitlines(), start=1):
+    for number, line in enumerate(data.splitlines(), start=1):
         if line.strip():
-            scenes.append(_parse_scene(line, f"{path}:{number}", defaults))
+            where = f"{path}:{number}"
+            scenes.append(_parse_scene(_utf8(line, where), where, defaults))
     if not scenes:
         raise SceneError(f"{path}: holds no scene")
     return scenes
@@ -129,12 +134,34 @@ def parse_scene(text: str, where: str = "scene",
     return _parse_scene(text, where, shelf_defaults or ShelfConfig())
 
 
+def _utf8(data: bytes, where: str) -> str:
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{where}: not UTF-8 text (byte {exc.start} is 0x{data[exc.start]:02x}):"
+                         " a scene file is JSON") from None
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    keys = [k for k, _ in pairs]
+    twice = next((k for k in keys if keys.count(k) > 1), None)
+    if twice is not None:
+        raise SceneError(f"the key {twice!r} appears twice in one object")
+    return dict(pairs)
+
+
 def _parse_scene(text: str, where: str, defaults: ShelfConfig) -> Scene:
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=_unique_keys)
+    except RecursionError:
+        raise SceneError(f"{where}: JSON nested too deeply to be a scene") from None
     except json.JSONDecodeError as exc:
         raise SceneError(f"{where}: malformed JSON at line {exc.lineno} column {exc.colno}: "
                          f"{exc.msg}") from None
+    except SceneError as exc:
+        raise SceneError(f"{where}: {exc}") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise SceneError(f"{where}: a value JSON cannot hold here: {exc}") from None
     if not isinstance(data, dict):
         raise SceneError(f"{where}: a scene must be a JSON object")
     fmt = data.get("format")
@@ -145,6 +172,9 @@ def _parse_scene(text: str, where: str, defaults: ShelfConfig) -> Scene:
     objects_data = data.get("objects")
     if not isinstance(objects_data, list):
         raise SceneError(f"{where}: field 'objects' must be a list of objects")
+    if not objects_data:
+        raise SceneError(f"{where}: field 'objects' is empty: a search needs at least one "
+                         "occluding object")
     if "target" not in data:
         raise SceneError(f"{where}: missing field 'target'")
     objects, support = [], {}
@@ -161,8 +191,10 @@ def _parse_scene(text: str, where: str, defaults: ShelfConfig) -> Scene:
         more = f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""
         raise SceneError(f"{where}: {problems[0]}{more}")
     seed = data.get("seed")
-    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)):
-        raise SceneError(f"{where}: field 'seed' must be an integer")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)
+                             or not 0 <= seed < 2**64):
+        raise SceneError(f"{where}: field 'seed' must be an integer in [0, 2^64), got "
+                         f"{str(seed)[:24]}")
     meta = {k: v for k, v in data.items()
             if k not in ("format", "seed", "shelf", "objects", "target")}
     return Scene(state, seed, meta)
@@ -210,8 +242,9 @@ def _parse_object(data: Any, where: str) -> tuple[ShelfObject, str]:
     if "size" not in data:
         raise SceneError(f"{where}: a cuboid needs field 'size' = [w, d, h]")
     size = _vector(data["size"], 3, f"{where}: size")
-    if min(size) <= 0:
-        raise SceneError(f"{where}: size: every dimension must be positive, got {list(size)}")
+    if min(size) < LIMITS.min_size:
+        raise SceneError(f"{where}: size: every dimension must be positive, at least "
+                         f"{LIMITS.min_size} m, got {list(size)}")
     return ShelfObject.cuboid(oid, size, position, color), support
 
 
@@ -225,9 +258,12 @@ def _check_ids(objects: list[ShelfObject], target: ShelfObject, where: str) -> N
 
 def _number(value: Any, where: str, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise SceneError(f"{where}: must be a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise SceneError(f"{where}: must be positive, got {value!r}")
+        raise SceneError(f"{where}: must be a finite number, got {str(value)[:24]}")
+    if abs(value) > LIMITS.length:
+        raise SceneError(f"{where}: {value!r} m is beyond any shelf (at most {LIMITS.length} m)")
+    if positive and value < LIMITS.min_size:
+        raise SceneError(f"{where}: must be positive, at least {LIMITS.min_size} m (the "
+                         f"scene's resolution), got {value!r}")
     return float(value)
 
 
