@@ -33,8 +33,15 @@ from pathlib import Path
 
 import numpy as np
 
-from staxbt.cli import CliError, add_config_argument, load_config, register_bad_input, run_cli
-from staxbt.config import SENSOR_MODELS, Config
+from staxbt.cli import (
+    CliError,
+    add_config_argument,
+    check_objects,
+    load_config,
+    register_bad_input,
+    run_cli,
+)
+from staxbt.config import LIMITS, SENSOR_MODELS, Config
 from staxbt.episode import run_trial
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
@@ -373,6 +380,9 @@ def _main(args: argparse.Namespace) -> int:
         raise CliError("give --preset, or --policies (and --objects or --scenes)")
     policies = [_policy_name(p) for p in split_policies(policies_text)]
     trials = args.trials if args.trials is not None else preset.get("trials", 100)
+    if trials > LIMITS.trials or args.workers > 64:
+        raise CliError(f"--trials must be at most {LIMITS.trials} and --workers at most 64, "
+                       f"got {trials} and {args.workers}")
     if trials < 1 or args.workers < 1:
         raise CliError(f"--trials and --workers must be at least 1, got {trials} and "
                        f"{args.workers}")
@@ -381,6 +391,8 @@ def _main(args: argparse.Namespace) -> int:
     if not objects_text and scenes is None:
         raise CliError("give --objects (or --scenes, whose object counts are then used)")
     objects = _int_list(objects_text, "objects") if objects_text else sorted(scenes)
+    for n in objects:
+        check_objects(n)
     if scenes is not None:
         missing = [n for n in objects if n not in scenes]
         if missing:

@@ -57,6 +57,9 @@ class Limits:
     rollouts: int = 100_000  # MCTSSS m per decision (the paper's 500 takes ~0.2 s)
     mcts_depth: int = 10  # MCTSSS k: the tree grows as (actions)^k
     horizon: int = 10_000  # steps of one episode
+    scenes: int = 100_000  # scenes one command generates (about 1 000 per second)
+    pixels: int = 2048 * 2048  # camera width x height: every frame is ray cast and perceived
+    trials: int = 100_000  # episodes per policy and object count in one benchmark
 
 
 LIMITS = Limits()
@@ -542,7 +545,19 @@ def _validate_limits(config: Config, fail: Fail) -> None:
 
 def _validate_physics(config: Config, fail: Fail) -> None:
     """Values with no physical sense (a negative density, a 10 s physics step)."""
-    o, sim, m = config.objects, config.sim, config.motion
+    o, sim, m, cam = config.objects, config.sim, config.motion, config.camera
+    if cam.width * cam.height > LIMITS.pixels:
+        fail("[camera] width/height", f"{cam.width} x {cam.height} pixels; at most "
+             f"{LIMITS.pixels} (e.g. 640 x 480)")
+    for name, size in (("fx", cam.width), ("fy", cam.height)):
+        focal = getattr(cam, name)
+        if not 0.05 * size <= focal <= 100 * size:
+            fail(f"[camera] {name}", f"must lie in [{0.05 * size:g}, {100 * size:g}] px (a "
+                 f"field of view between about 1 and 170 degrees), got {focal}")
+    for name in ("width", "depth"):
+        if getattr(config.target, name) < 0.01:
+            fail(f"[target] {name}", f"must be at least 0.01 m (a camera resolves it), got "
+                 f"{getattr(config.target, name)}")
     if not (o.density > 0 and math.isfinite(o.density)):
         fail("[objects] density", f"must be a positive number (kg/m^3), got {o.density}")
     if not (math.isfinite(o.min_gap) and 0 <= o.min_gap < config.shelf.width):

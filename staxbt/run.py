@@ -35,7 +35,7 @@ from staxbt.cli import (
     register_bad_input,
     run_cli,
 )
-from staxbt.config import RENDERERS, Config
+from staxbt.config import LIMITS, RENDERERS, Config
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
 from staxbt.robots import ROBOTS, RobotUnavailableError, make_robot
@@ -102,8 +102,8 @@ def _main(args: argparse.Namespace) -> int:
     config = _robot_options(args, load_config(args.config))
     if args.policy:
         parse_spec(args.policy)  # a bad name fails here, before anything runs
-    if args.max_steps is not None and args.max_steps < 1:
-        raise CliError(f"--max-steps must be at least 1, got {args.max_steps}")
+    if args.max_steps is not None and not 1 <= args.max_steps <= LIMITS.horizon:
+        raise CliError(f"--max-steps must lie in 1..{LIMITS.horizon}, got {args.max_steps}")
     scene = _scene(args, config)
     load_trial_tree(args.tree, None)  # a bad tree is refused before anything is printed or run
     robot = make_robot(args.robot, config, scene)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from staxbt.cli import CliError, add_config_argument, check_objects, load_config, run_cli
-from staxbt.config import Config
+from staxbt.config import LIMITS, Config
 from staxbt.perception.depth import restore
 from staxbt.render.camera import Camera
 from staxbt.render.images import depth_to_rgb, save_png, segmentation_to_rgb, side_by_side
@@ -32,8 +32,8 @@ from staxbt.world.scene import Scene, load_scene, load_scenes, save_scenes
 
 def _generate(args: argparse.Namespace, config: Config) -> int:
     check_objects(args.objects)
-    if args.count < 1:
-        raise CliError(f"--count must be at least 1, got {args.count}")
+    if not 1 <= args.count <= LIMITS.scenes:
+        raise CliError(f"--count must lie in 1..{LIMITS.scenes}, got {args.count}")
     scenes = generate_scenes(args.objects, args.count, args.seed, config,
                              visibility_for(config))
     save_scenes(args.out, scenes)

@@ -72,6 +72,9 @@ def cases() -> list[tuple[str, str, list[str], dict[str, bytes]]]:
         "station": _config("[sim]\nbase_stations = [5.0]\n"),
         "hue": _config("[objects]\nforbidden_hue = [70.0, 500.0]\n"),
         "gamma": _config("[policy]\nmcts_gamma = 5.0\n"),
+        "pixels": _config("[camera]\nwidth = 100000\nheight = 100000\n"),
+        "focal": _config("[camera]\nfx = 1e-9\n"),
+        "target": _config("[target]\nwidth = 0.0001\n"),
     }
     for name, f in configs.items():
         out.append((f"config {name}", "run", ["--robot", "foss", "--config", "{dir}/c.toml"], f))
@@ -98,5 +101,11 @@ def cases() -> list[tuple[str, str, list[str], dict[str, bytes]]]:
           "{dir}/o"], {"s.jsonl": dumps(generate_scenes(4, 1, 3, DEFAULT,
                                                         visibility_for(DEFAULT))[0]).encode()}),
         ("run --tree missing", "run", ["--robot", "foss", "--tree", "{dir}/none.xml"], {}),
+        ("run --max-steps 100000000", "run", ["--robot", "foss", "--max-steps", "100000000"],
+         {}),
+        ("scene generate --count 100000000", "scene",
+         ["generate", "--objects", "6", "--count", "100000000", "--out", "{dir}/x.jsonl"], {}),
+        ("bench --objects 100000", "bench",
+         ["--policies", "darss", "--objects", "100000", "--out", "{dir}/o"], {}),
     ]
     return out
