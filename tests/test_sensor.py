@@ -256,3 +256,17 @@ def test_a_tree_can_look_again_after_a_blind_frame(tmp_path):
     robot = _OneBlindFrame(DEFAULT, scene)
     patient = run_tree_trial(robot, DEFAULT, scene, tree, horizon=20)
     assert patient.success and robot.frames > 2
+
+
+def test_sim_delivers_the_sensor_models_frames_too():
+    """sim's frames go through the same camera model as foss's: 16UC1 under carmine, the same
+    noise for the same scene seed, and perception works on them."""
+    from staxbt.robots.sim.robot import SimRobot
+
+    scene = generated(6, 1, 7)[0]
+    frames = [SimRobot(CARMINE, scene).observe() for _ in range(2)]
+    assert frames[0].depth.dtype == np.uint16 and frames[0].target_label is None
+    assert np.array_equal(frames[0].depth, frames[1].depth)  # seeded by the scene
+    foss = FossRobot(CARMINE, scene).observe()
+    assert np.array_equal(foss.depth, frames[0].depth)  # the ray caster draws both
+    assert perceive(frames[0], CARMINE).objects
