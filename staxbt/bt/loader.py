@@ -645,7 +645,8 @@ def _analyse(source: str | Path, registry: NodeRegistry,
              blackboard_root: str) -> tuple[TreeAnalysis, _Plan | None]:
     if not blackboard_root.startswith("/"):
         raise ValueError(f"blackboard_root must be absolute, got {blackboard_root!r}")
-    analysis = TreeAnalysis(TEXT_LABEL)
+    is_text = isinstance(source, str) and source.lstrip().startswith("<")
+    analysis = TreeAnalysis(TEXT_LABEL if is_text else str(source))
     try:
         analysis.file, data = _read(source)
         analysis.xml = data if isinstance(data, str) else data.decode("utf-8", "replace")
