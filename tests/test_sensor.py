@@ -270,3 +270,13 @@ def test_sim_delivers_the_sensor_models_frames_too():
     foss = FossRobot(CARMINE, scene).observe()
     assert np.array_equal(foss.depth, frames[0].depth)  # the ray caster draws both
     assert perceive(frames[0], CARMINE).objects
+
+
+def test_a_noisy_trial_is_the_same_on_every_run():
+    from staxbt.episode import run_trial
+
+    scene = generated(10, 1, 9)[0]
+    first, again = (run_trial(scene, "darss", CARMINE) for _ in range(2))
+    assert [r.action for r in first.records] == [r.action for r in again.records]
+    assert first.final_visibility == again.final_visibility
+    assert first.true_success is not None and first.true_success == again.true_success
