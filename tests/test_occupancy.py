@@ -75,8 +75,8 @@ def test_the_true_target_pose_is_always_possible(n):
 def test_history_is_the_running_minimum():
     a, b = np.array([0.2, 0.5, 0.0]), np.array([0.3, 0.1, 0.4])
     first = history(None, a)
-    assert np.array_equal(first, a) and first is not a
-    assert np.array_equal(history(first, b), [0.2, 0.1, 0.0])
+    assert np.array_equal(first.value, a) and first.value is not a
+    assert np.array_equal(history(first, b).value, [0.2, 0.1, 0.0])
 
 
 def test_a_partly_visible_target_collapses_the_distribution_onto_it():

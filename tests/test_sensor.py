@@ -220,11 +220,25 @@ def test_restoration_recovers_hand_built_surfaces():
 def test_a_contradicting_frame_restarts_the_history():
     from staxbt.perception.occupancy import history
 
-    first = np.array([0.5, 0.5, 0.0, 0.0])
-    assert np.array_equal(history(first, np.array([0.0, 0.5, 0.5, 0.0])), [0, 0.5, 0, 0])
+    first = history(None, np.array([0.5, 0.5, 0.0, 0.0]))
+    assert np.array_equal(history(first, np.array([0.0, 0.5, 0.5, 0.0])).value, [0, 0.5, 0, 0])
     # Nothing left possible by the minimum: the frame wins over the history.
-    assert np.array_equal(history(first, np.array([0.0, 0.0, 0.5, 0.5])), [0, 0, 0.5, 0.5])
-    assert np.array_equal(history(None, first), first)
+    assert np.array_equal(history(first, np.array([0.0, 0.0, 0.5, 0.5])).value,
+                          [0, 0, 0.5, 0.5])
+    assert np.array_equal(first.value, [0.5, 0.5, 0, 0])
+
+
+def test_one_bad_frame_cannot_wipe_a_column_out_on_noisy_frames():
+    """Robust history: a column one frame ruled out comes back once the next frame allows it;
+    two frames ruling it out keep it out, as the paper's history does at once."""
+    from staxbt.perception.occupancy import history
+
+    ok, bad = np.array([0.25, 0.25, 0.25, 0.25]), np.array([0.0, 1 / 3, 1 / 3, 1 / 3])
+    paper = history(history(history(None, ok), bad), ok)
+    robust = history(history(history(None, ok, True), bad, True), ok, True)
+    assert paper.value[0] == 0.0 and robust.value[0] == 0.25
+    twice = history(history(robust, bad, True), ok, True)
+    assert twice.value[0] == 0.0 and twice.value[1] == 0.25
 
 
 class _OneBlindFrame(FossRobot):

@@ -2,7 +2,9 @@
 
 :func:`perceive` turns one observation (and the previous belief) into a :class:`Belief`: the
 visible objects' estimates, the target's visible pixels and visibility, the occupancy
-distributions of every aspect ratio and their history P'_t = min(P_t, P'_{t-1}).
+distributions of every aspect ratio and their history P'_t (the paper's min(P_t, P'_{t-1}) on
+exact frames, one that a single bad frame cannot wipe out on a real camera's:
+:class:`~staxbt.perception.occupancy.History`).
 
 A frame from a real camera (a sensor model, 16UC1 millimetres, holes) is first restored
 (:mod:`staxbt.perception.depth`); the belief keeps the restored frame, so every policy reads
@@ -38,6 +40,7 @@ class Belief:
     history: MappingProxyType  # aspect ratio -> 1-D P'_t
     target_ratio: float
     delivered: Observation | None = None  # the camera's own frame, when it had to be restored
+    memory: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -73,13 +76,15 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
     pixels_alone = frame.target_pixels_alone
     if pixels_alone is None and mask.any():
         pixels_alone = _expected_pixels(model, occupancy[ratio], ratio)
-    hist = {r: history(previous.history[r] if previous else None, occ.p1d)
-            for r, occ in occupancy.items()}
+    memory = {r: history(previous.memory.get(r) if previous else None, occ.p1d,
+                         robust=restored is not None)
+              for r, occ in occupancy.items()}
     return Belief(step=previous.step + 1 if previous else 0, observation=frame,
                   objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
                   occupancy=MappingProxyType(occupancy),
-                  history=MappingProxyType(hist), target_ratio=ratio,
-                  delivered=observation if restored else None)
+                  history=MappingProxyType({r: h.value for r, h in memory.items()}),
+                  target_ratio=ratio, delivered=observation if restored else None,
+                  memory=MappingProxyType(memory))
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:

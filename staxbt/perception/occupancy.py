@@ -424,18 +424,37 @@ def _depth_margin(config: Config) -> float:
                  + depth_error_bound(sensor, far))
 
 
-def history(previous: np.ndarray | None, current: np.ndarray) -> np.ndarray:
-    """Paper §4: P'_t = min(P_t, P'_{t-1}), with P'_0 = P_0.
+@dataclass(frozen=True)
+class History:
+    """P'_t, and what the next frame needs to extend it.
 
-    A frame that contradicts the history outright (their minimum leaves no column possible)
-    restarts it from that frame instead of zeroing it for the rest of the episode: the frame
-    or the history is wrong, and only the frame is evidence of now. (A frame with no usable
-    depth never reaches here.)
+    On exact frames it is the paper's P'_t = min(P_t, P'_(t-1)). On a real camera's frames one
+    frame that wrongly rules a column out would zero it for the rest of the episode, so there a
+    column stays ruled out only once two frames (any two) have ruled it out:
+    P'_t = min(P_t, R_(t-1)), where R is 0 for such columns and, elsewhere, the smallest non-zero
+    value any frame gave it. The current frame always counts in full. Either way, a frame that
+    contradicts the history outright (their minimum leaves no column possible) restarts it.
     """
+
+    value: np.ndarray  # P'_t, what the policies read
+    smallest: np.ndarray  # per column, the smallest non-zero P seen so far (inf: none yet)
+    zeroed: np.ndarray  # per column, how many frames ruled it out
+
+
+def history(previous: History | None, current: np.ndarray, robust: bool = False) -> History:
+    """The history after a frame whose 1-D distribution is ``current``."""
+    zero = current <= 0
+    smallest = np.where(zero, np.inf, current)
     if previous is None:
-        return current.copy()
-    merged = np.minimum(current, previous)
-    return merged if merged.any() or not current.any() else current.copy()
+        return History(current.copy(), smallest, zero.astype(np.int64))
+    if robust:
+        remembered = np.where(previous.zeroed >= 2, 0.0, previous.smallest)
+    else:
+        remembered = previous.value
+    value = np.minimum(current, remembered)
+    if not value.any() and current.any():  # the frame or the history is wrong: trust now
+        return History(current.copy(), smallest, zero.astype(np.int64))
+    return History(value, np.minimum(previous.smallest, smallest), previous.zeroed + zero)
 
 
 @lru_cache(maxsize=4)
