@@ -189,6 +189,9 @@ class PerceptionConfig:
     # outer bounds, and the extra depth a neighbour must be nearer by to hide an edge.
     restored_slack: float = 1e-3
     restored_occlusion: float = 2e-3
+    # The occupancy history on a sensor model's frames: "robust" (a column stays ruled out once
+    # two frames rule it out) or "paper" (min(P_t, P'_(t-1)), as on exact frames).
+    history: str = "robust"
 
 
 @dataclass(frozen=True)
@@ -596,6 +599,9 @@ def _validate_physics(config: Config, fail: Fail) -> None:
 
 
 def _validate_sensor(config: Config, fail: Fail) -> None:
+    if config.perception.history not in ("robust", "paper"):
+        fail("[perception] history", f"must be 'robust' or 'paper', got "
+             f"{config.perception.history!r}")
     sensor = config.sensor
     if sensor.model not in SENSOR_MODELS:
         fail("[sensor] model", f"must be one of {', '.join(SENSOR_MODELS)}, got {sensor.model!r}")

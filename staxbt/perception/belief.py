@@ -77,7 +77,7 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
     if pixels_alone is None and mask.any():
         pixels_alone = _expected_pixels(model, occupancy[ratio], ratio)
     memory = {r: history(previous.memory.get(r) if previous else None, occ.p1d,
-                         robust=restored is not None)
+                         robust=restored is not None and config.perception.history == "robust")
               for r, occ in occupancy.items()}
     return Belief(step=previous.step + 1 if previous else 0, observation=frame,
                   objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
