@@ -28,7 +28,7 @@ import numpy as np
 
 from staxbt.config import Config
 from staxbt.render.camera import Camera
-from staxbt.render.observation import Observation
+from staxbt.render.observation import Observation, segments
 from staxbt.render.renderer import SHELF_LABEL, shelf_background
 from staxbt.render.sensor import axial_sigma, depth_metres
 
@@ -88,14 +88,9 @@ def restore(obs: Observation, config: Config) -> Restored:
     inner[:, 1:] &= seg[:, 1:] == seg[:, :-1]
     inner[:, :-1] &= seg[:, :-1] == seg[:, 1:]
     lower = _lower_medians(seg, depth)
-    flat = seg.ravel()
-    order = np.argsort(flat, kind="stable")
-    bounds = np.flatnonzero(np.diff(flat[order])) + 1
-    for chunk in np.split(order, bounds):
-        label = int(flat[chunk[0]])
+    for label, rows, cols in segments(obs.segmentation):
         if label == SHELF_LABEL:
             continue
-        rows, cols = np.divmod(chunk, seg.shape[1])
         d, shape, sure = _restore_segment(rows, cols, depth[rows, cols], inner[rows, cols],
                                           lower[rows, cols], cam, config)
         out[rows, cols] = np.minimum(d, background[rows, cols])  # nothing lies behind the shelf

@@ -26,7 +26,7 @@ import numpy as np
 
 from staxbt.config import Config
 from staxbt.render.camera import Camera
-from staxbt.render.observation import Observation
+from staxbt.render.observation import Observation, segments
 from staxbt.render.renderer import SHELF_LABEL
 from staxbt.world.geometry import Prism, box, cylinder
 from staxbt.world.objects import FLOOR
@@ -118,15 +118,10 @@ def estimate_objects(obs: Observation, config: Config, target: set[int] | None =
     cam = obs.camera
     sx, sz = cam.ray_slopes()
     px, py, pz = cam.position
-    order = np.argsort(seg, axis=None, kind="stable")
-    flat_labels = seg.ravel()[order]
-    bounds = np.flatnonzero(np.diff(flat_labels)) + 1
     raw: dict[int, _Segment] = {}
-    for chunk in np.split(order, bounds):
-        label = int(seg.ravel()[chunk[0]])
+    for label, rows, cols in segments(seg):
         if label in skip:
             continue
-        rows, cols = np.divmod(chunk, seg.shape[1])
         d = obs.depth[rows, cols].astype(np.float64)
         points = np.stack([px + sx[cols] * d, py - d, pz + sz[rows] * d], axis=-1)
         raw[label] = _Segment(label, rows, cols, d, points,

@@ -6,6 +6,7 @@ so perception runs unchanged on any of them (the ManiSkill habit).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,3 +44,14 @@ def observe_state(state: ShelfState, camera: Camera) -> Observation:
     return Observation(rendering.rgb, rendering.depth, rendering.segmentation, camera,
                        {label: oid for oid, label in labels.items()}, labels[state.target.id],
                        target_pixel_count(state, camera))
+
+
+def segments(segmentation: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Each label of a segmentation image with its pixels' rows and columns, the pixels in
+    raster order (row by row, columns ascending), labels ascending."""
+    flat = segmentation.ravel()
+    order = np.argsort(flat, kind="stable")
+    bounds = np.flatnonzero(np.diff(flat[order])) + 1
+    for chunk in np.split(order, bounds):
+        rows, cols = np.divmod(chunk, segmentation.shape[1])
+        yield int(flat[chunk[0]]), rows, cols
