@@ -6,12 +6,13 @@ prism's vertical side at one depth ``d_side(u)``, or its horizontal top at the d
 row's ray falls to the top's height, ``d_top(v)``; a pixel sees the farther of the two
 entries, ``max(d_side(u), d_top(v))``. :func:`restore` fits that model to each segment:
 
-1. per column, the median depth of the pixels not on the top face (robust to the holes, jitter
-   and mixed pixels of an edge); the top's height from the pixels clearly behind the side;
+1. the top's height, by consensus among the pixels clearly behind their column's side; per
+   column, a robust mean of the pixels not on the top face (the pixels near the column's
+   median: robust to the holes, jitter and mixed pixels of an edge);
 2. over the columns, a box (front plane, plus the side plane facing the camera) and a circle,
    weighted by each column's standard error from the sensor model (:mod:`staxbt.render.sensor`);
 3. a model that fits within the noise while the other does not is adopted, and the segment's
-   depth redrawn from it; otherwise (a small or ambiguous view) the column medians stand.
+   depth redrawn from it; otherwise (a small or ambiguous view) the column depths stand.
 
 The shelf (label 0) is redrawn from its known geometry. A pixel with nothing to restore it
 from becomes depth 0, the nearest possible reading: it may hide anything and proves nothing
@@ -37,7 +38,7 @@ _PREFER = 4.0  # ... and the other model's is this many times larger (or it does
 _LOOSE = 3.0  # ... or below this many times it while the other model fails outright:
 _DECISIVE = 10.0  # ... fails to fit by this factor, or cannot be fitted at all
 _OUTLIER = 4.0  # columns this many standard errors off a model are not held against it
-_FLOOR = 2e-4  # m: the smallest standard error of a column median (jitter, quantisation)
+_FLOOR = 2e-4  # m: the smallest standard error of a column's depth (jitter, quantisation)
 _SOLID_COLUMN = 3  # pixels a column needs to count in a shape fit
 _STEEP_TOP = 0.1  # a top face's depth is trusted where its rows descend at least this steeply
 
@@ -115,9 +116,9 @@ def _scale_error(depth: np.ndarray, background: np.ndarray, shelf: np.ndarray) -
 @dataclass
 class _Columns:
     u: np.ndarray  # image columns with side pixels
-    median: np.ndarray  # their median side depth (m)
-    error: np.ndarray  # standard error of each median (m)
-    count: np.ndarray
+    depth: np.ndarray  # their side depth (m): a robust mean of the column's side pixels
+    error: np.ndarray  # standard error of each depth (m)
+    count: np.ndarray  # pixels the depth rests on
 
 
 def _restore_segment(rows: np.ndarray, cols: np.ndarray, d: np.ndarray, inner: np.ndarray,
@@ -138,7 +139,7 @@ def _restore_segment(rows: np.ndarray, cols: np.ndarray, d: np.ndarray, inner: n
     trusted = inner[ok]
     if (side & trusted).sum() >= max(3, side.sum() // 2):
         side &= trusted  # the sides from interior pixels: an edge pixel may have read beyond
-    columns = _column_medians(c[side], dv[side], config)
+    columns = _column_depths(c[side], dv[side], config)
     if columns is None:
         side_depth, shape = None, "ambiguous"
     else:
@@ -222,7 +223,7 @@ def _group_median(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.
     return k[start], values[order][start + (count - 1) // 2]
 
 
-def _column_medians(c: np.ndarray, d: np.ndarray, config: Config) -> _Columns | None:
+def _column_depths(c: np.ndarray, d: np.ndarray, config: Config) -> _Columns | None:
     """Each column's side depth: the mean of the pixels near the column's median (robust to
     what an edge pixel read, and finer than the 1 mm quantum, which the noise dithers)."""
     if len(c) == 0:
@@ -264,7 +265,7 @@ def _fit_side(col: _Columns, cam: Camera, config: Config) -> tuple[SideDepth, st
     a sliver along an edge, where a reading is as likely a neighbour's as its own.
     """
     solid = col.count >= _SOLID_COLUMN
-    fit_on = _Columns(col.u[solid], col.median[solid], col.error[solid], col.count[solid]) \
+    fit_on = _Columns(col.u[solid], col.depth[solid], col.error[solid], col.count[solid]) \
         if solid.sum() >= 3 else col
     box = _fit_box(fit_on, cam)
     # A front and a side meeting at a corner, fitting within the noise, are a box's: no arc
@@ -272,46 +273,43 @@ def _fit_side(col: _Columns, cam: Camera, config: Config) -> tuple[SideDepth, st
     corner = box is not None and box[2] and box[1] <= _CHI2_OK
     cyl = None if corner else _fit_circle(fit_on, cam, config)
     box_ok = box is not None and box[1] <= _CHI2_OK
-    cyl_ok = cyl is not None and cyl[1] <= _CHI2_OK
+    cyl_ok = cyl is not None and cyl[0] <= _CHI2_OK
 
-    def medians(u: np.ndarray) -> np.ndarray:
-        return np.interp(u, col.u, col.median)
+    def measured(u: np.ndarray) -> np.ndarray:
+        return np.interp(u, col.u, col.depth)
 
     def checked(model: SideDepth) -> SideDepth:
         """The model where the column agrees with it: a plane seen at a grazing angle turns a
-        millimetre of fit into centimetres of depth, and the column's own median says so."""
+        millimetre of fit into centimetres of depth, and the column's own reading says so."""
         def side(u: np.ndarray) -> np.ndarray:
             d = model(u)
             at = np.clip(np.searchsorted(col.u, u), 0, len(col.u) - 1)
-            measured = col.u[at] == u
-            off = np.abs(d - col.median[at]) > _OUTLIER * col.error[at] + 2 * config.sensor.quantum
-            return np.where(~np.isfinite(d) | (measured & off), medians(u), d)
+            seen = col.u[at] == u
+            off = np.abs(d - col.depth[at]) > _OUTLIER * col.error[at] + 2 * config.sensor.quantum
+            return np.where(~np.isfinite(d) | (seen & off), measured(u), d)
         return side
 
-    def or_medians(model: SideDepth) -> SideDepth:
-        return checked(model)
-
-    def or_tangent(p: np.ndarray) -> SideDepth:  # a grazing ray the circle just misses
+    def on_circle(p: np.ndarray) -> SideDepth:  # a grazing ray the circle just misses: tangent
         px, py, _ = cam.position
         return checked(lambda u: _circle_entry(p, cam.column_slope(u), px, py, tangent=True))
 
-    if box_ok and (not cyl_ok or cyl[1] > _PREFER * box[1]):
-        return or_medians(box[0]), "cuboid"
-    if cyl_ok and (not box_ok or box[1] > _PREFER * cyl[1]):
-        return or_tangent(cyl[2]), "cylinder"
+    if box_ok and (not cyl_ok or cyl[0] > _PREFER * box[1]):
+        return checked(box[0]), "cuboid"
+    if cyl_ok and (not box_ok or box[1] > _PREFER * cyl[0]):
+        return on_circle(cyl[1]), "cylinder"
     if box_ok and cyl_ok:  # both fit: the circle's third parameter must earn its place
         n = len(fit_on.u)
-        gain = box[1] * max(n - 2, 1) - cyl[1] * max(n - 3, 1)
-        return (or_tangent(cyl[2]), "cylinder") if gain >= 9.0 else (or_medians(box[0]),
+        gain = box[1] * max(n - 2, 1) - cyl[0] * max(n - 3, 1)
+        return (on_circle(cyl[1]), "cylinder") if gain >= 9.0 else (checked(box[0]),
                                                                      "cuboid")
     # Neither fits within the noise (outlier columns the trimming kept): one that fits
     # within a few times it, while the other fails outright, still tells the shape.
     loose = _LOOSE * _CHI2_OK
-    if box is not None and box[1] <= loose and (cyl is None or cyl[1] > _DECISIVE * box[1]):
-        return or_medians(box[0]), "cuboid"
-    if cyl is not None and cyl[1] <= loose and (box is None or box[1] > _DECISIVE * cyl[1]):
-        return or_tangent(cyl[2]), "cylinder"
-    return medians, "ambiguous"
+    if box is not None and box[1] <= loose and (cyl is None or cyl[0] > _DECISIVE * box[1]):
+        return checked(box[0]), "cuboid"
+    if cyl is not None and cyl[0] <= loose and (box is None or box[1] > _DECISIVE * cyl[0]):
+        return on_circle(cyl[1]), "cylinder"
+    return measured, "ambiguous"
 
 
 def _fit_box(col: _Columns, cam: Camera) -> tuple[SideDepth, float, bool] | None:
@@ -324,12 +322,12 @@ def _fit_box(col: _Columns, cam: Camera) -> tuple[SideDepth, float, bool] | None
             return None
         model, has_side = fit
         pred = model(col.u)
-        res = np.abs(col.median - pred) / col.error
+        res = np.abs(col.depth - pred) / col.error
         keep_next = res < _OUTLIER
         if keep_next.sum() < 0.8 * len(keep) or (keep_next == keep).all():
             break
         keep = keep_next
-    res = (col.median - pred)[keep] / col.error[keep]
+    res = (col.depth - pred)[keep] / col.error[keep]
     dof = max(int(keep.sum()) - 2, 1)
     return model, float(res @ res / dof), has_side
 
@@ -347,7 +345,7 @@ def _box_least_squares(col: _Columns, cam: Camera,
     inward = 1 if (slope[keep] > 0).all() else (-1 if (slope[keep] < 0).all() else 0)
     order = np.argsort(col.u) if inward >= 0 else np.argsort(-col.u)
     w = np.where(keep, 1.0 / col.error**2, 0.0)[order]
-    m, a = col.median[order], 1.0 / slope[order]
+    m, a = col.depth[order], 1.0 / slope[order]
     pre = [np.concatenate(([0.0], np.cumsum(x))) for x in (w, w * m, w * m * m)]
     suf = [np.append(np.cumsum(x[::-1])[::-1], 0.0) for x in (w * m * m, w * a * m, w * a * a)]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -374,13 +372,14 @@ def _box_least_squares(col: _Columns, cam: Camera,
 
 
 def _fit_circle(col: _Columns, cam: Camera,
-                config: Config) -> tuple[SideDepth, float, np.ndarray] | None:
-    """An upright cylinder's circle through the column points, refined on the depths."""
+                config: Config) -> tuple[float, np.ndarray] | None:
+    """An upright cylinder's circle through the column points, refined on the depths;
+    (reduced chi-square, (cx, cy, r))."""
     if len(col.u) < 4:
         return None
     px, py, _ = cam.position
     slope = cam.column_slope(col.u)
-    x, y = px + slope * col.median, py - col.median
+    x, y = px + slope * col.depth, py - col.depth
     w = 1.0 / col.error**2
     a = np.c_[2 * x, 2 * y, np.ones_like(x)] * np.sqrt(w)[:, None]
     sol, *_ = np.linalg.lstsq(a, (x * x + y * y) * np.sqrt(w), rcond=None)
@@ -399,7 +398,7 @@ def _fit_circle(col: _Columns, cam: Camera,
         jac = -np.stack([-2 * ex, -2 * ey, np.full_like(ex, -2 * p[2])], axis=1) / dfdt[:, None]
         lhs = jac.T @ (jac * w[:, None])
         try:
-            step = np.linalg.solve(lhs, jac.T @ (w * (col.median - pred)))
+            step = np.linalg.solve(lhs, jac.T @ (w * (col.depth - pred)))
         except np.linalg.LinAlgError:
             return None
         p = p + step
@@ -409,15 +408,11 @@ def _fit_circle(col: _Columns, cam: Camera,
     r_lo, r_hi = config.objects.cylinder_radius
     if not (np.isfinite(pred).all() and 0.5 * r_lo <= p[2] <= 1.5 * r_hi):
         return None
-    res = (col.median - pred) / col.error
+    res = (col.depth - pred) / col.error
     keep = np.abs(res) < _OUTLIER
     if keep.sum() < 0.8 * len(res):
         return None
-
-    def model(u: np.ndarray) -> np.ndarray:
-        return _circle_entry(p, cam.column_slope(u), px, py)
-
-    return model, float(res[keep] @ res[keep] / max(int(keep.sum()) - 3, 1)), p
+    return float(res[keep] @ res[keep] / max(int(keep.sum()) - 3, 1)), p
 
 
 def _circle_entry(p: np.ndarray, slope: np.ndarray, px: float, py: float,
