@@ -15,6 +15,7 @@ metres everywhere. A frame with too little depth raises
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
@@ -37,14 +38,18 @@ class Belief:
     target_mask: np.ndarray
     visibility: float
     occupancy: MappingProxyType  # aspect ratio -> Occupancy (P_t, this observation)
-    history: MappingProxyType  # aspect ratio -> 1-D P'_t
+    memory: MappingProxyType  # aspect ratio -> History (P'_t and what extends it)
     target_ratio: float
     delivered: Observation | None = None  # the camera's own frame, when it had to be restored
-    memory: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_by_id", {o.id: o for o in self.objects})
+
+    @cached_property
+    def history(self) -> MappingProxyType:
+        """Aspect ratio -> 1-D P'_t."""
+        return MappingProxyType({r: h.value for r, h in self.memory.items()})
 
     @property
     def p_target(self) -> np.ndarray:
@@ -81,10 +86,8 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
               for r, occ in occupancy.items()}
     return Belief(step=previous.step + 1 if previous else 0, observation=frame,
                   objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
-                  occupancy=MappingProxyType(occupancy),
-                  history=MappingProxyType({r: h.value for r, h in memory.items()}),
-                  target_ratio=ratio, delivered=observation if restored else None,
-                  memory=MappingProxyType(memory))
+                  occupancy=MappingProxyType(occupancy), memory=MappingProxyType(memory),
+                  target_ratio=ratio, delivered=observation if restored else None)
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:
