@@ -112,16 +112,17 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
                                      + (f" (last refusal: {outcome.reason})" if ranked else ""))
             break
         start = time.perf_counter()
+        blind = None
         try:
             belief = perceive(robot.observe(), config, belief)
         except NoUsableDepthError as exc:
-            result.records.append(StepRecord(action, outcome, belief.visibility, decision,
-                                             len(ranked), refused))
-            result.failure_reason = str(exc)
-            return _scored(robot, result, threshold)
+            blind = exc  # the step was made; what it did cannot be seen
         perceive_s = time.perf_counter() - start
         result.records.append(StepRecord(action, outcome, belief.visibility, decision,
                                          len(ranked), refused))
+        if blind is not None:
+            result.failure_reason = str(blind)
+            return _scored(robot, result, threshold)
     result.success = belief.visibility >= threshold
     result.final_visibility = belief.visibility
     return _scored(robot, result, threshold)

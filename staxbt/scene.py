@@ -23,7 +23,7 @@ from staxbt.perception.depth import restore
 from staxbt.render.camera import Camera
 from staxbt.render.images import depth_to_rgb, save_png, segmentation_to_rgb, side_by_side
 from staxbt.render.observation import Observation, observe_state
-from staxbt.render.renderer import render_state, target_visibility, visibility_for
+from staxbt.render.renderer import target_visibility, visibility_for
 from staxbt.render.sensor import Sensor, depth_metres
 from staxbt.world.generate import generate_scenes
 from staxbt.world.objects import FLOOR
@@ -68,16 +68,15 @@ def _picture_out(args: argparse.Namespace) -> None:
 def _render(args: argparse.Namespace, config: Config) -> int:
     _picture_out(args)
     scene = load_scene(args.file, args.index, config.shelf)
-    camera = Camera.from_config(config.camera)
-    rendering = render_state(scene.state, camera)
+    exact = observe_state(scene.state, Camera.from_config(config.camera))
     if config.sensor.model == "ideal":
-        panels = [rendering.rgb, depth_to_rgb(rendering.depth)]
+        panels = [exact.rgb, depth_to_rgb(exact.depth)]
         what = "RGB | depth | segmentation"
     else:
-        panels = _sensor_panels(observe_state(scene.state, camera), scene, config)
+        panels = _sensor_panels(exact, scene, config)
         what = (f"the {config.sensor.model} camera's RGB | its depth (no return in red) | "
                 "the depth restored | segmentation")
-    picture = side_by_side([*panels, segmentation_to_rgb(rendering.segmentation)])
+    picture = side_by_side([*panels, segmentation_to_rgb(exact.segmentation)])
     save_png(picture, args.out, scale=args.scale)
     print(_describe(args.index, scene, config))
     print(f"wrote {what} to {args.out}")

@@ -170,7 +170,7 @@ def _judge(result: TrialResult, status: Status, robot: Robot, threshold: float, 
         result.failure = (f"the tree succeeded, but the target is not revealed (visibility "
                           f"{result.visibility:.2f} < V = {threshold:g})")
     else:
-        result.failure = _get("failure", "") or "the tree failed"
+        result.failure = "the tree failed"
 
 
 class _StepWatcher:
