@@ -223,14 +223,9 @@ class Recorder:
     def delivered_depth(self, obs: Observation) -> None:
         """The depth as the camera delivered it (16UC1 millimetres or 32FC1 metres), beside
         the restored depth perception used."""
-        h, w = obs.depth.shape
         mm = np.issubdtype(obs.depth.dtype, np.integer)
-        data = obs.depth.astype("<u2" if mm else "<f4")
-        self.write("/camera/depth_raw", {"timestamp": _stamp(time.perf_counter() - self._start),
-                                         "frame_id": "camera", "width": w, "height": h,
-                                         "encoding": "16UC1" if mm else "32FC1",
-                                         "step": (2 if mm else 4) * w,
-                                         "data": _b64(data.tobytes())})
+        self._raw_image("/camera/depth_raw", _stamp(time.perf_counter() - self._start),
+                        obs.depth.astype("<u2" if mm else "<f4"), "16UC1" if mm else "32FC1")
 
     def observation(self, obs: Observation) -> None:
         stamp = _stamp(time.perf_counter() - self._start)
@@ -238,20 +233,22 @@ class Recorder:
         Image.fromarray(obs.rgb).save(png, format="PNG")
         self.write("/camera/rgb", {"timestamp": stamp, "frame_id": "camera", "format": "png",
                                    "data": _b64(png.getvalue())})
-        h, w = obs.depth.shape
-        self.write("/camera/depth", {"timestamp": stamp, "frame_id": "camera", "width": w,
-                                     "height": h, "encoding": "32FC1", "step": 4 * w,
-                                     "data": _b64(obs.depth.astype("<f4").tobytes())})
-        labels = np.clip(obs.segmentation, 0, 65535).astype("<u2")
-        self.write("/camera/segmentation", {"timestamp": stamp, "frame_id": "camera",
-                                            "width": w, "height": h, "encoding": "16UC1",
-                                            "step": 2 * w, "data": _b64(labels.tobytes())})
+        self._raw_image("/camera/depth", stamp, obs.depth.astype("<f4"), "32FC1")
+        self._raw_image("/camera/segmentation", stamp,
+                        np.clip(obs.segmentation, 0, 65535).astype("<u2"), "16UC1")
         cam = obs.camera
         self.write("/camera/info", {
             "width": cam.width, "height": cam.height, "fx": cam.fx, "fy": cam.fy, "cx": cam.cx,
             "cy": cam.cy, "position": list(cam.position),
             "labels": {str(k): v for k, v in obs.labels.items()},
             "target_label": obs.target_label, "target_pixels_alone": obs.target_pixels_alone})
+
+    def _raw_image(self, topic: str, stamp: dict, pixels: np.ndarray, encoding: str) -> None:
+        """One foxglove.RawImage of a single-channel image already in its wire dtype."""
+        h, w = pixels.shape
+        self.write(topic, {"timestamp": stamp, "frame_id": "camera", "width": w, "height": h,
+                           "encoding": encoding, "step": pixels.itemsize * w,
+                           "data": _b64(pixels.tobytes())})
 
     def belief(self, belief: Belief) -> None:
         self.write("/belief", {

@@ -21,15 +21,14 @@ from pathlib import Path
 
 from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
-
-_MAGIC = b"\x89MCAP0\r\n"
+from mcap.writer import MCAP0_MAGIC
 
 
 def _provisional_end() -> bytes:
     builder = RecordBuilder()
     DataEnd(data_section_crc=0).write(builder)
     Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
-    return builder.end() + _MAGIC
+    return builder.end() + MCAP0_MAGIC
 
 
 class CommittedFile:
