@@ -380,9 +380,9 @@ def _main(args: argparse.Namespace) -> int:
         raise CliError("give --preset, or --policies (and --objects or --scenes)")
     policies = [_policy_name(p) for p in split_policies(policies_text)]
     trials = args.trials if args.trials is not None else preset.get("trials", 100)
-    if trials > LIMITS.trials or args.workers > 64:
-        raise CliError(f"--trials must be at most {LIMITS.trials} and --workers at most 64, "
-                       f"got {trials} and {args.workers}")
+    if trials > LIMITS.trials or args.workers > LIMITS.workers:
+        raise CliError(f"--trials must be at most {LIMITS.trials} and --workers at most "
+                       f"{LIMITS.workers}, got {trials} and {args.workers}")
     if trials < 1 or args.workers < 1:
         raise CliError(f"--trials and --workers must be at least 1, got {trials} and "
                        f"{args.workers}")

@@ -60,6 +60,7 @@ class Limits:
     scenes: int = 100_000  # scenes one command generates (about 1 000 per second)
     pixels: int = 2048 * 2048  # camera width x height: every frame is ray cast and perceived
     trials: int = 100_000  # episodes per policy and object count in one benchmark
+    workers: int = 64  # benchmark processes: each holds a full simulator
 
 
 LIMITS = Limits()

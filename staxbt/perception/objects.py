@@ -32,7 +32,7 @@ from staxbt.world.geometry import Prism, box, cylinder
 from staxbt.world.objects import FLOOR
 
 _CIRCLE_SLACK = 3e-3  # m: how far a circle fitted on restored depth may be off (measured)
-_EVIDENCE = 2
+_EVIDENCE = 2  # rows that must see past an edge on restored frames (one may be a slip)
 
 
 @dataclass(frozen=True)
