@@ -25,8 +25,10 @@ from staxbt.actions.generate import generate_actions  # noqa: E402
 from staxbt.actions.planning import scene_from_belief  # noqa: E402
 from staxbt.config import DEFAULT  # noqa: E402
 from staxbt.perception.belief import perceive  # noqa: E402
+from staxbt.perception.depth import needs_restoring, restore  # noqa: E402
 from staxbt.perception.objects import estimate_objects  # noqa: E402
 from staxbt.perception.occupancy import occupancy_model  # noqa: E402
+from staxbt.perception.visibility import target_mask, target_segments  # noqa: E402
 from staxbt.render.camera import Camera  # noqa: E402
 from staxbt.render.observation import observe_state  # noqa: E402
 from staxbt.render.renderer import visibility_for  # noqa: E402
@@ -58,10 +60,14 @@ def speed(n: int = 16, count: int = 30) -> None:
     model = occupancy_model(CONFIG, CAMERA)
     for scene in scenes:
         raw = _frame(scene)
-        obs = perceive(raw, CONFIG).observation  # restored when the frame is noisy
-        objects = estimate_objects(obs, CONFIG)
+        # Estimation as perceive() runs it: on the restored frame, with restoration's findings.
+        restored = restore(raw, CONFIG) if needs_restoring(raw, CONFIG) else None
+        obs = restored.observation if restored else raw
+        found = (target_segments(obs, target_mask(obs, CONFIG.target)),
+                 *((restored.shapes, restored.measured) if restored else (None, None)))
+        objects = estimate_objects(obs, CONFIG, *found)
         inner = [o.inner for o in objects]
-        est.append(_median_ms(lambda obs=obs: estimate_objects(obs, CONFIG)))
+        est.append(_median_ms(lambda obs=obs, found=found: estimate_objects(obs, CONFIG, *found)))
         occ.append(_median_ms(lambda obs=obs, inner=inner: model.compute(obs.depth, inner)))
         belief = perceive(raw, CONFIG)
         planning = scene_from_belief(belief)
