@@ -38,6 +38,8 @@ Range = tuple[float, float]
 RENDERERS = ("project", "sapien")
 # Depth-camera models a simulated robot applies to its frames (staxbt.render.sensor).
 SENSOR_MODELS = ("ideal", "carmine", "l515")
+# Who segments a frame into objects (staxbt.perception.segmentation).
+SEGMENTATIONS = ("simulator", "rgbd")
 
 
 @dataclass(frozen=True)
@@ -133,6 +135,19 @@ class SensorConfig:
     quantum: float = 0.001  # m: both deliver 16UC1 millimetres
     rgb_noise: float = 3.0  # sigma of the per-pixel RGB noise (0-255)
     rgb_gain: tuple[float, float] = (0.85, 1.15)  # per-frame brightness (auto exposure)
+    # Where the camera is and what it is (None: [camera]'s, the design's level view). A camera
+    # elsewhere is rectified into that view (staxbt.perception.rectify). ``tilt`` pitches the
+    # optical axis down (degrees); ``quaternion`` (x, y, z, w: tf's order) is the optical
+    # frame's orientation in the shelf frame and replaces ``tilt``.
+    position: tuple[float, float, float] | None = None
+    tilt: float = 0.0
+    quaternion: tuple[float, float, float, float] | None = None
+    width: int | None = None
+    height: int | None = None
+    fx: float | None = None
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
 
 
 @dataclass(frozen=True)
@@ -193,6 +208,9 @@ class PerceptionConfig:
     # The occupancy history on a sensor model's frames: "robust" (a column stays ruled out once
     # two frames rule it out) or "paper" (min(P_t, P'_(t-1)), as on exact frames).
     history: str = "robust"
+    # Who segments the frame: "simulator" (its instance labels; simulation only) or "rgbd"
+    # (staxbt.perception.segmentation, from depth and colour: what a real camera allows).
+    segmentation: str = "simulator"
 
 
 @dataclass(frozen=True)
@@ -603,7 +621,11 @@ def _validate_sensor(config: Config, fail: Fail) -> None:
     if config.perception.history not in ("robust", "paper"):
         fail("[perception] history", f"must be 'robust' or 'paper', got "
              f"{config.perception.history!r}")
+    if config.perception.segmentation not in SEGMENTATIONS:
+        fail("[perception] segmentation", f"must be one of {', '.join(SEGMENTATIONS)}, got "
+             f"{config.perception.segmentation!r}")
     sensor = config.sensor
+    _validate_sensor_pose(sensor, fail)
     if sensor.model not in SENSOR_MODELS:
         fail("[sensor] model", f"must be one of {', '.join(SENSOR_MODELS)}, got {sensor.model!r}")
     for name in ("carmine_lateral_px", "carmine_baseline", "l515_noise_per_m", "l515_bias",
@@ -619,6 +641,29 @@ def _validate_sensor(config: Config, fail: Fail) -> None:
     lo, hi = sensor.rgb_gain
     if not 0 < lo <= hi:
         fail("[sensor] rgb_gain", f"must be [min, max] with 0 < min <= max, got [{lo}, {hi}]")
+
+
+def _validate_sensor_pose(sensor: SensorConfig, fail: Fail) -> None:
+    """The sensing camera's own fields (whether it sees the shelf is the camera's check,
+    staxbt.render.camera.opening_problem, run when a robot builds it)."""
+    if not (math.isfinite(sensor.tilt) and -80.0 <= sensor.tilt <= 80.0):
+        fail("[sensor] tilt", f"must be degrees in [-80, 80], got {sensor.tilt}")
+    if sensor.quaternion is not None:
+        q = sensor.quaternion
+        norm = math.sqrt(sum(v * v for v in q)) if all(map(math.isfinite, q)) else 0.0
+        if len(q) != 4 or not 0.5 < norm < 2.0:
+            fail("[sensor] quaternion", f"must be a unit quaternion [x, y, z, w], got {list(q)}")
+    if sensor.position is not None and not all(map(math.isfinite, sensor.position)):
+        fail("[sensor] position", f"must be finite metres, got {list(sensor.position)}")
+    for name in ("width", "height", "fx", "fy"):
+        value = getattr(sensor, name)
+        if value is not None and not (0 < value <= 100_000):
+            fail(f"[sensor] {name}", f"must be positive (at most 100000), got {value}")
+    for name, size in (("cx", sensor.width), ("cy", sensor.height)):
+        value = getattr(sensor, name)
+        if value is not None and not (math.isfinite(value) and (size is None or
+                                                                0 <= value <= size)):
+            fail(f"[sensor] {name}", f"must lie inside the image, got {value}")
 
 
 def _validate_camera_sees_shelf(config: Config, fail: Fail) -> None:

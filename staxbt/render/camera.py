@@ -1,27 +1,57 @@
 """The pinhole camera: intrinsics in the OpenCV convention, extrinsics to the shelf frame.
 
-The simulated camera is level and looks along shelf -y, so the camera axes in the shelf frame
-are x_cam = -x, y_cam = -z, z_cam = -y: image right is shelf -x, image down is shelf -z, and the
-depth of a point (metres along the optical axis) is ``camera_y - y``. Pixel (u, v) is column u,
-row v; its centre ray passes through (u + 0.5, v + 0.5).
+The design's camera (DESIGN.md §2, ``[camera]``) is level and looks along shelf -y, so the
+camera axes in the shelf frame are x_cam = -x, y_cam = -z, z_cam = -y: image right is shelf -x,
+image down is shelf -z, and the depth of a point (metres along the optical axis) is
+``camera_y - y``. Perception, the occupancy distributions and the policies work in that level
+view; a camera anywhere else (``rotation``: the Fetch's tilted head camera) is rectified into it
+(:mod:`staxbt.perception.rectify`). Pixel (u, v) is column u, row v; its centre ray passes
+through (u + 0.5, v + 0.5).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from staxbt.config import CameraConfig
+from staxbt.config import CameraConfig, SensorConfig
 
 # Rotation taking camera-frame vectors to the shelf frame (columns: camera axes in shelf).
 R_SHELF_CAMERA = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
+Rotation = tuple[tuple[float, float, float], tuple[float, float, float],
+                 tuple[float, float, float]]
+
+
+def tilted(degrees: float) -> Rotation:
+    """The level camera's rotation pitched ``degrees`` down (about the image x axis)."""
+    a = math.radians(degrees)
+    # About the camera's x axis (right), the optical axis (z) turning towards image down (+y).
+    pitch = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), math.sin(a)],
+                      [0.0, -math.sin(a), math.cos(a)]])
+    return _as_rotation(R_SHELF_CAMERA @ pitch)
+
+
+def from_quaternion(q: Sequence[float]) -> Rotation:
+    """Rotation of a unit quaternion (x, y, z, w), tf's order (normalised here)."""
+    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return _as_rotation(np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]))
+
+
+def _as_rotation(m: np.ndarray) -> Rotation:
+    return tuple(tuple(float(v) for v in row) for row in m)  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
 class Camera:
-    """A level pinhole camera at ``position`` (shelf frame, metres) looking along -y."""
+    """A pinhole camera at ``position`` (shelf frame, metres); ``rotation`` is R_shelf_camera
+    (None: level, looking along -y: the design's camera)."""
 
     width: int
     height: int
@@ -30,42 +60,94 @@ class Camera:
     cx: float
     cy: float
     position: tuple[float, float, float]
+    rotation: Rotation | None = None
+
+    def __post_init__(self) -> None:
+        if self.rotation is not None and np.allclose(self.rotation, R_SHELF_CAMERA, atol=1e-12):
+            object.__setattr__(self, "rotation", None)  # one spelling of level
 
     @classmethod
     def from_config(cls, config: CameraConfig) -> Camera:
+        """The design's level camera: the view perception and the task are defined in."""
         cx, cy = config.principal_point
         return cls(config.width, config.height, config.fx, config.fy, cx, cy,
                    tuple(float(v) for v in config.position))
+
+    @classmethod
+    def sensing(cls, view: CameraConfig, sensor: SensorConfig) -> Camera:
+        """The camera that takes the frames (``[sensor]``'s pose and intrinsics, each
+        defaulting to the view's)."""
+        level = cls.from_config(view)
+        width = sensor.width or level.width
+        height = sensor.height or level.height
+        rotation = (from_quaternion(sensor.quaternion) if sensor.quaternion is not None
+                    else tilted(sensor.tilt))
+        return cls(width, height, sensor.fx or level.fx, sensor.fy or level.fy,
+                   width / 2 if sensor.cx is None else sensor.cx,
+                   height / 2 if sensor.cy is None else sensor.cy,
+                   tuple(float(v) for v in sensor.position or level.position), rotation)
+
+    @property
+    def level(self) -> bool:
+        return self.rotation is None
 
     @property
     def intrinsics(self) -> np.ndarray:
         """3x3 matrix K (OpenCV convention, pixels)."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
+    @cached_property
+    def matrix(self) -> np.ndarray:
+        """3x3 R_shelf_camera (columns: the camera's axes in the shelf frame)."""
+        return R_SHELF_CAMERA if self.rotation is None else np.array(self.rotation)
+
     @property
     def extrinsics(self) -> np.ndarray:
         """4x4 pose of the camera in the shelf frame (T_shelf_camera)."""
         t = np.eye(4)
-        t[:3, :3] = R_SHELF_CAMERA
+        t[:3, :3] = self.matrix
         t[:3, 3] = self.position
         return t
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Shelf-frame points (..., 3) to continuous pixel coordinates (u, v) and depth."""
-        points = np.asarray(points, dtype=float)
-        px, py, pz = self.position
-        depth = py - points[..., 1]
-        u = self.cx - self.fx * (points[..., 0] - px) / depth
-        v = self.cy - self.fy * (points[..., 2] - pz) / depth
+        local = (np.asarray(points, dtype=float) - self.position) @ self.matrix
+        depth = local[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.cx + self.fx * local[..., 0] / depth
+            v = self.cy + self.fy * local[..., 1] / depth
         return u, v, depth
 
+    def directions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Shelf-frame direction (dx, dy, dz) of every pixel's centre ray, per unit depth,
+        each broadcastable to (H, W): the point at depth t is ``position + t * d``."""
+        if self.rotation is None:
+            sx, sz = self.ray_slopes()
+            return sx[None, :], np.full((1, 1), -1.0), sz[:, None]
+        return self._directions
+
+    @cached_property
+    def _directions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        u = (np.arange(self.width) + 0.5 - self.cx) / self.fx
+        v = (np.arange(self.height) + 0.5 - self.cy) / self.fy
+        local = np.stack(np.broadcast_arrays(u[None, :], v[:, None], 1.0), axis=-1)
+        d = local @ self.matrix.T
+        return d[..., 0], d[..., 1], d[..., 2]
+
     def column_slope(self, u: np.ndarray | int) -> np.ndarray:
-        """dx/d(depth) of the centre ray of column ``u``: x = px + slope * depth."""
+        """dx/d(depth) of the centre ray of column ``u``: x = px + slope * depth (level)."""
+        self._require_level()
         return -(np.asarray(u) + 0.5 - self.cx) / self.fx
 
     def row_slope(self, v: np.ndarray | int) -> np.ndarray:
-        """dz/d(depth) of the centre ray of row ``v``: z = pz + slope * depth."""
+        """dz/d(depth) of the centre ray of row ``v``: z = pz + slope * depth (level)."""
+        self._require_level()
         return -(np.asarray(v) + 0.5 - self.cy) / self.fy
+
+    def _require_level(self) -> None:
+        if self.rotation is not None:
+            raise ValueError("column and row slopes belong to a level camera; rectify the "
+                             "frame into the level view first")
 
     @cached_property
     def _column_slopes(self) -> np.ndarray:
@@ -76,13 +158,12 @@ class Camera:
         return self.row_slope(np.arange(self.height))
 
     def ray_slopes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per-column x slope (W,) and per-row z slope (H,) of the centre rays."""
+        """Per-column x slope (W,) and per-row z slope (H,) of the centre rays (level)."""
         return self._column_slopes, self._row_slopes
 
     def unproject(self, depth: np.ndarray) -> np.ndarray:
         """Depth image (H, W) to shelf-frame points (H, W, 3)."""
-        sx, sz = self.ray_slopes()
-        px, py, pz = self.position
-        x = px + sx[None, :] * depth
-        z = pz + sz[:, None] * depth
-        return np.stack([x, py - depth, z], axis=-1)
+        dx, dy, dz = self.directions()
+        return np.stack(np.broadcast_arrays(self.position[0] + dx * depth,
+                                            self.position[1] + dy * depth,
+                                            self.position[2] + dz * depth), axis=-1)
