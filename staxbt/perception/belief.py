@@ -14,7 +14,7 @@ metres everywhere. A frame with too little depth raises
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from types import MappingProxyType
 
@@ -24,7 +24,11 @@ from staxbt.config import Config
 from staxbt.perception.depth import needs_restoring, restore
 from staxbt.perception.objects import ObservedObject, estimate_objects
 from staxbt.perception.occupancy import Occupancy, history, occupancy_model
+from staxbt.perception.rectify import effective_sensor, needs_rectifying, rectify
+from staxbt.perception.segmentation import segment
+from staxbt.perception.tracking import Tracks, segment_chroma
 from staxbt.perception.visibility import target_mask, target_segments, visibility
+from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
 
 
@@ -40,7 +44,8 @@ class Belief:
     occupancy: MappingProxyType  # aspect ratio -> Occupancy (P_t, this observation)
     memory: MappingProxyType  # aspect ratio -> History (P'_t and what extends it)
     target_ratio: float
-    delivered: Observation | None = None  # the camera's own frame, when it had to be restored
+    delivered: Observation | None = None  # the camera's own frame, when perception redrew it
+    tracks: Tracks | None = None  # the objects' identities (RGB-D segmentation)
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -68,13 +73,21 @@ class Belief:
 
 
 def perceive(observation: Observation, config: Config, previous: Belief | None = None) -> Belief:
-    """The belief after ``observation``; ``previous`` carries the occupancy history."""
-    restored = restore(observation, config) if needs_restoring(observation, config) else None
-    frame = restored.observation if restored else observation
+    """The belief after ``observation``; ``previous`` carries the occupancy history and the
+    objects' identities."""
+    frame, config = _in_view(observation, config)
+    restored = restore(frame, config) if needs_restoring(frame, config) else None
+    frame = restored.observation if restored else frame
     mask = target_mask(frame, config.target)
     objects = tuple(estimate_objects(frame, config, target_segments(frame, mask),
                                      restored.shapes if restored else None,
                                      restored.measured if restored else None))
+    tracks = previous.tracks if previous else None
+    if config.perception.segmentation == "rgbd":
+        names, tracks = (tracks or Tracks()).assign(objects, segment_chroma(frame.rgb,
+                                                                            frame.segmentation))
+        objects = tuple(replace(o, id=names[o.label]) for o in objects)
+        frame = replace(frame, labels=names)
     model = occupancy_model(config, frame.camera)
     occupancy = model.compute(frame.depth, [o.inner for o in objects], mask)
     ratio = config.target.aspect_ratio
@@ -87,7 +100,22 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
     return Belief(step=previous.step + 1 if previous else 0, observation=frame,
                   objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
                   occupancy=MappingProxyType(occupancy), memory=MappingProxyType(memory),
-                  target_ratio=ratio, delivered=observation if restored else None)
+                  target_ratio=ratio, delivered=observation if frame is not observation else None,
+                  tracks=tracks)
+
+
+def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config]:
+    """The frame segmented (RGB-D segmentation) and drawn into the level view when its camera
+    is elsewhere, with the config whose sensor model describes the frame that results."""
+    if config.perception.segmentation == "rgbd":
+        obs = replace(obs, segmentation=segment(obs.rgb, obs.depth, obs.camera, config),
+                      labels={}, target_label=None, target_pixels_alone=None)
+    view = Camera.from_config(config.camera)
+    if not needs_rectifying(obs.camera, view):
+        return obs, config
+    level = rectify(obs, obs.segmentation, view)
+    level = replace(level, labels=obs.labels, target_label=obs.target_label)
+    return level, replace(config, sensor=effective_sensor(config.sensor))
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:

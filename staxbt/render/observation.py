@@ -7,7 +7,7 @@ so perception runs unchanged on any of them (the ManiSkill habit).
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -44,6 +44,13 @@ def observe_state(state: ShelfState, camera: Camera) -> Observation:
     return Observation(rendering.rgb, rendering.depth, rendering.segmentation, camera,
                        {label: oid for oid, label in labels.items()}, labels[state.target.id],
                        target_pixel_count(state, camera))
+
+
+def without_segmentation(obs: Observation) -> Observation:
+    """The frame as a real camera gives it: no labels, no target label or pixel count (the
+    segmentation image is all shelf)."""
+    return replace(obs, segmentation=np.zeros(obs.depth.shape, np.int32), labels={},
+                   target_label=None, target_pixels_alone=None)
 
 
 def segments(segmentation: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:

@@ -14,16 +14,22 @@ by the project's ray caster, ground truth for evaluation and the history of outc
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Protocol
 
-from staxbt.config import Config
-from staxbt.render.camera import Camera
-from staxbt.render.observation import Observation, observe_state
-from staxbt.render.renderer import target_visibility
+import numpy as np
+
+from staxbt.config import Config, ConfigError
+from staxbt.render.camera import Camera, opening_problem
+from staxbt.render.observation import Observation, observe_state, without_segmentation
+from staxbt.render.renderer import render_state, state_labels, target_visibility
 from staxbt.render.sensor import Sensor
 from staxbt.world.action import Action
 from staxbt.world.first_order import MoveResult
+from staxbt.world.geometry import Prism
+from staxbt.world.objects import FLOOR, ShelfObject
 from staxbt.world.scene import Scene
 from staxbt.world.state import ShelfState
 
@@ -127,16 +133,34 @@ class ShelfRobot:
 
     def __init__(self, config: Config, scene: Scene) -> None:
         self.config = config
-        self.camera = Camera.from_config(config.camera)
+        self.camera = Camera.from_config(config.camera)  # the level view: the task's truth
+        self.sensing_camera = Camera.sensing(config.camera, config.sensor)
+        problem = opening_problem(self.sensing_camera, config.shelf)
+        if problem is not None:
+            raise ConfigError(f"[sensor] position/tilt/quaternion: {problem}")
         # The camera model's noise is seeded by the episode's scene: the same trial each run.
         self.sensor = Sensor(config.sensor, scene.seed or 0)
         self.state: ShelfState = scene.state
         self.history: list[tuple[Action, Outcome]] = []
 
     def observe(self) -> Observation:
-        """An RGB-D frame of the true state, drawn by the project's ray caster, as the
-        configured camera model delivers it."""
-        return self.sensor.apply(observe_state(self.state, self.camera))
+        """An RGB-D frame of the true state from the sensing camera, drawn by the project's
+        ray caster, as the configured camera model delivers it."""
+        return self.deliver(observe_state(self.state, self.sensing_camera))
+
+    def deliver(self, frame: Observation) -> Observation:
+        """What the camera hands perception: the sensor model's frame, without the
+        simulator's segmentation when perception must segment RGB-D itself."""
+        frame = self.sensor.apply(frame)
+        if self.config.perception.segmentation == "rgbd":
+            frame = without_segmentation(frame)
+        return frame
+
+    def true_segmentation(self) -> tuple[np.ndarray, dict[str, int]]:
+        """The exact segmentation of the level view and each object's label (evaluation
+        only: how perception's segments and tracks compare with the truth)."""
+        return render_state(self.state, self.camera, with_rgb=False).segmentation, \
+            state_labels(self.state)
 
     def execute(self, action: Action) -> Outcome:
         """Plan, start and step ``action`` to its outcome."""
@@ -154,6 +178,56 @@ class ShelfRobot:
         """Ground-truth visibility (for evaluation only; policies never call this)."""
         return target_visibility(self.state, self.camera)
 
+    def resolve(self, action: Action) -> Action:
+        """The action on the objects it physically meets.
+
+        With the simulator's segmentation perception names objects by their true ids; with
+        RGB-D segmentation by its own track ids, which a simulated robot must turn into the
+        object its tool would touch: the one nearest the tool's first contact ``q`` (a real
+        arm goes to ``q`` and meets whatever is there), and for a stack the one nearest the
+        spot the object is lowered onto.
+        """
+        if self.state.has(action.object_id) and (action.support == FLOOR
+                                                 or self.state.has(action.support)):
+            return action
+        moved = self.state.get(action.object_id) if self.state.has(action.object_id) else \
+            _nearest(self.state.objects, _inside(action))
+        support = action.support
+        if support != FLOOR and not self.state.has(support):
+            spot = (action.q[0] + action.dx, action.q[1] + action.dy,
+                    moved.prism.z0 + action.dz - 1e-3)
+            support = _nearest([o for o in self.state.objects if o.id != moved.id], spot).id
+        return replace(action, object_id=moved.id, support=support)
+
     def _record(self, action: Action, outcome: Outcome) -> Outcome:
         self.history.append((action, outcome))
         return outcome
+
+
+def _inside(action: Action) -> tuple[float, float, float]:
+    """A point just inside the object at the tool's contact: a push blade meets the face
+    behind the object (the object lies the way it is pushed), the cup its top face."""
+    x, y, z = action.q
+    if action.is_suction:
+        return (x, y, z - _PROBE)
+    return (x + math.copysign(_PROBE, action.dx), y, z)
+
+
+_PROBE = 0.01  # m into the object from the tool's contact point
+
+
+def _nearest(objects: Sequence[ShelfObject], point: tuple[float, float, float]) -> ShelfObject:
+    """The object whose solid lies nearest ``point`` (0 inside it)."""
+    return min(objects, key=lambda o: _distance(o.prism, point))
+
+
+def _distance(p: Prism, point: tuple[float, float, float]) -> float:
+    x, y, z = point
+    dz = max(p.z0 - z, 0.0, z - p.z1)
+    if p.circle:
+        cx, cy = p.centre
+        dr = max(math.hypot(x - cx, y - cy) - p.radius, 0.0)
+        return math.hypot(dr, dz)
+    dx = max(p.x0 - x, 0.0, x - p.x1)
+    dy = max(p.y0 - y, 0.0, y - p.y1)
+    return math.sqrt(dx * dx + dy * dy + dz * dz)

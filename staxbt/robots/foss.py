@@ -34,12 +34,13 @@ class FossRobot(ShelfRobot):
         from staxbt.robots.guarded import guarded_move
         from staxbt.robots.reach import reachable
 
-        executed, prediction = guarded_move(action, self.state, self.config)
+        physical = self.resolve(action)
+        executed, prediction = guarded_move(physical, self.state, self.config)
         if not prediction.moved:  # as sim: a refusal is the plan's answer
-            return self._record(action, Outcome.of_move(prediction))
-        failure = reachable(executed, self.state.get(action.object_id), self.config)
+            return self._record(physical, Outcome.of_move(prediction))
+        failure = reachable(executed, self.state.get(physical.object_id), self.config)
         if failure is not None:
-            return self._record(action, Outcome.of_failure(failure))
+            return self._record(physical, Outcome.of_failure(failure))
         return Motion(action, plan=prediction)
 
     def start(self, motion: Motion) -> None:
@@ -55,7 +56,8 @@ class FossRobot(ShelfRobot):
         if self._motion is None:
             raise RuntimeError("step() without a started motion")
         motion, self._motion = self._motion, None
+        physical = self.resolve(motion.action)
         result = motion.plan if isinstance(motion.plan, MoveResult) else \
-            apply_action(self.state, motion.action, self.config.actions)
+            apply_action(self.state, physical, self.config.actions)
         self.state = result.state
-        return self._record(motion.action, Outcome.of_move(result))
+        return self._record(physical, Outcome.of_move(result))

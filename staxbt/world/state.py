@@ -58,6 +58,10 @@ class ShelfState:
         yield from self.objects
         yield self.target
 
+    def has(self, object_id: str) -> bool:
+        """Whether an object (occluder or target) of that id is on the shelf."""
+        return object_id in self._index
+
     def get(self, object_id: str) -> ShelfObject:
         try:
             return self._index[object_id]

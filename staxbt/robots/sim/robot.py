@@ -111,7 +111,7 @@ class SimRobot(ShelfRobot):
         self._objects = {o.id: o for o in scene.state.all_objects()}
         self.world = ShelfWorld(config, scene.state, self.stations,
                                 render=self.renderer == "sapien")
-        self._sapien_camera = (SapienCamera(self.world, config, self.camera, self._objects)
+        self._sapien_camera = (SapienCamera(self.world, config, self.sensing_camera, self._objects)
                                if self.renderer == "sapien" else None)
         self._place_arm(self.station, self.q)
         self.world.settle(config.sim.settle_time)
@@ -128,12 +128,13 @@ class SimRobot(ShelfRobot):
         """An RGB-D frame: of the physics by SAPIEN's camera (renderer "sapien"), else of the
         true state by the project's ray caster."""
         if self._sapien_camera is not None:
-            return self.sensor.apply(self._sapien_camera.observe(self.state))
+            return self.deliver(self._sapien_camera.observe(self.state))
         return super().observe()
 
     def plan(self, action: Action) -> Motion | Outcome:
         """Predict, then plan the arm's motion; a refusal or kinematic failure is an Outcome."""
         started = (time.perf_counter(), time.process_time())
+        perceived, action = action, self.resolve(action)
         executed, prediction = guarded_move(action, self.state, self.config)
         if not prediction.moved:
             return self._record(action, Outcome.of_move(prediction))
@@ -148,7 +149,7 @@ class SimRobot(ShelfRobot):
         track = self._track(result)
         run = _Execution(action, executed, self.state, prediction, result.station, result.plan,
                          track, started=started)
-        return Motion(action, float(track.times[-1]), run)
+        return Motion(perceived, float(track.times[-1]), run)
 
     def start(self, motion: Motion) -> None:
         """Begin executing a motion returned by :meth:`plan` (nothing moves until step())."""

@@ -1,0 +1,291 @@
+"""Instance segmentation from RGB-D alone (``[perception] segmentation = "rgbd"``).
+
+A real camera gives colour, depth, intrinsics and a pose, never object labels. This is a
+classical pipeline (OpenCV and numpy; no network to train or ship), in the camera's own frame:
+
+1. **The shelf first.** Every pixel's depth becomes a shelf-frame point (the camera's pose);
+   points on or beyond the interior's walls, floor, ceiling and back (within the sensor's
+   noise) are the shelf, unless their colour says otherwise: an object's foot on the floor
+   or its side against a wall keeps its pixels. Pixels without depth are the shelf when they
+   have its colour.
+2. **Links between neighbours.** Two 4-neighbours belong together when their chromaticity
+   (colour over brightness: shading and exposure change brightness, not chromaticity) agrees
+   and the depth between them is continuous: no jump, or a jump that the surface's own slope
+   on either side explains (a top face seen at a grazing angle steps a lot per row).
+3. **Components** of the link graph are the segments; specks too small to be an object are
+   given to the neighbouring segment nearest in depth.
+4. **Stacks.** A component whose points stand in two layers, a top face inside it below its
+   highest points with points above it, is cut at that height: an object standing on another
+   of the same colour comes apart.
+
+Labels are 1..K in order of first pixel (raster order), 0 for the shelf; which object each
+one is, across frames, is :mod:`staxbt.perception.tracking`'s job.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from staxbt.config import Config
+from staxbt.render.camera import Camera
+from staxbt.render.sensor import axial_sigma, depth_metres
+
+# Chromaticity distance (L2 over r, g, b shares) under which two neighbours share a colour:
+# well above the noise of a 3x3 mean (about 0.01 on the darkest generated colours under
+# carmine's RGB noise), below the distance of most pairs of generated colours (measured by
+# benchmarks/bench_segmentation.py).
+CHROMA_LINK = 0.025
+CHROMA_REGION = 0.02  # the same between two regions' mean chromaticities
+SHELF_CHROMA = 0.05  # a pixel this close to the shelf's chromaticity may be the shelf
+PLANE_BAND = 0.004  # m: the least tolerance of the shelf-plane test (sensor noise adds)
+JUMP = 0.012  # m: the least depth jump that separates neighbours
+SMALLEST = 40  # px: components smaller than this are specks (edge pixels), not objects
+
+
+def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, config: Config) -> np.ndarray:
+    """Instance labels (H, W) int32 of one frame: 0 for the shelf, 1..K for objects."""
+    z = depth_metres(depth)
+    valid = np.isfinite(z)
+    chroma = _chromaticity(rgb)
+    shelf = _shelf_pixels(z, valid, chroma, camera, config)
+    candidate = ~shelf
+    sigma = axial_sigma(config.sensor, np.where(valid, z, 1.0))
+    smooth_right, smooth_down = _continuous(z, valid, sigma, 1), _continuous(z, valid, sigma, 0)
+    right, down = _links(chroma, candidate, smooth_right, smooth_down)
+    labels = _components(candidate, right, down)
+    labels = _absorb_specks(labels, z)
+    labels = _merge_regions(labels, chroma, smooth_right, smooth_down)
+    labels = _split_stacks(labels, camera.unproject(np.where(valid, z, np.nan)))
+    return _renumber(labels)
+
+
+def _chromaticity(rgb: np.ndarray) -> np.ndarray:
+    # A median, not a mean: a mean ramps across an edge between two colours, and neighbours
+    # on the ramp would chain the two objects together.
+    smooth = cv2.medianBlur(np.ascontiguousarray(rgb, np.uint8), 3).astype(np.float32)
+    return smooth / (smooth.sum(axis=-1, keepdims=True) + 1.0)
+
+
+def _shelf_pixels(z: np.ndarray, valid: np.ndarray, chroma: np.ndarray, camera: Camera,
+                  config: Config) -> np.ndarray:
+    shelf_cfg = config.shelf
+    colour = np.asarray(shelf_cfg.color, np.float32)
+    shelf_like = np.linalg.norm(chroma - colour / (colour.sum() + 1.0), axis=-1) < SHELF_CHROMA
+    points = camera.unproject(np.where(valid, z, 0.0))
+    band = np.maximum(PLANE_BAND, 3.0 * axial_sigma(config.sensor, np.where(valid, z, 1.0)))
+    x, y, h = points[..., 0], points[..., 1], points[..., 2]
+    half_w, half_d = shelf_cfg.width / 2, shelf_cfg.depth / 2
+    # Beyond a plane by more than the band: only the shelf (or noise) is there.
+    beyond = ((np.abs(x) > half_w + band) | (y < -half_d - band) | (h < -band)
+              | (h > shelf_cfg.height + band) | (y > half_d + band))
+    near = ((np.abs(x) > half_w - band) | (y < -half_d + band) | (h < band)
+            | (h > shelf_cfg.height - band))
+    return np.where(valid, beyond | (near & shelf_like), shelf_like)
+
+
+def _links(chroma: np.ndarray, candidate: np.ndarray, smooth_right: np.ndarray,
+           smooth_down: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Whether each pixel joins its right neighbour (H, W-1) and the one below (H-1, W)."""
+    out = []
+    for axis, smooth in ((1, smooth_right), (0, smooth_down)):
+        a, b = _pairs(candidate, axis)
+        ca, cb = _pairs(chroma, axis)
+        out.append(a & b & smooth & (np.linalg.norm(ca - cb, axis=-1) < CHROMA_LINK))
+    return out[0], out[1]
+
+
+def _merge_regions(labels: np.ndarray, chroma: np.ndarray, smooth_right: np.ndarray,
+                   smooth_down: np.ndarray) -> np.ndarray:
+    """Join neighbouring regions whose mean chromaticities agree (means are far less noisy
+    than pixels) along a boundary that is mostly continuous in depth."""
+    n = int(labels.max()) + 1
+    flat = labels.ravel()
+    sums = np.stack([np.bincount(flat, chroma[..., c].ravel(), n) for c in range(3)], axis=1)
+    mean = sums / np.maximum(np.bincount(flat, minlength=n), 1)[:, None]
+    keys, smooth = [], []
+    for axis, ok in ((1, smooth_right), (0, smooth_down)):
+        a, b = _pairs(labels, axis)
+        border = (a != b) & (a > 0) & (b > 0)
+        lo, hi = np.minimum(a[border], b[border]), np.maximum(a[border], b[border])
+        keys.append(lo.astype(np.int64) * n + hi)
+        smooth.append(ok[border])
+    key, smooth_all = np.concatenate(keys), np.concatenate(smooth)
+    if not len(key):
+        return labels
+    pairs, inverse = np.unique(key, return_inverse=True)
+    total = np.bincount(inverse)
+    continuous = np.bincount(inverse, smooth_all.astype(np.float64))
+    a, b = np.divmod(pairs, n)
+    join = (total >= 3) & (continuous >= 0.6 * total) & \
+        (np.linalg.norm(mean[a] - mean[b], axis=1) < CHROMA_REGION)
+    if not join.any():
+        return labels
+    graph = coo_matrix((np.ones(int(join.sum()), np.int8), (a[join], b[join])), shape=(n, n))
+    _, root = connected_components(graph, directed=False)
+    root = root + 1
+    root[0] = 0
+    return root[labels]
+
+
+def _pairs(image: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    if axis == 1:
+        return image[:, :-1], image[:, 1:]
+    return image[:-1], image[1:]
+
+
+def _continuous(z: np.ndarray, valid: np.ndarray, sigma: np.ndarray, axis: int) -> np.ndarray:
+    """No depth jump between neighbours p, q, or one that the slope beyond p or q explains
+    (linear extrapolation from p's other neighbour or from q's)."""
+    filled = np.where(valid, z, np.nan)
+    n = z.shape[axis]
+    take = lambda k0, k1: np.take(filled, np.arange(k0, n + k1), axis=axis)  # noqa: E731
+    zp, zq = take(0, -1), take(1, 0)
+    tol = np.maximum(JUMP, 6.0 * np.take(sigma, np.arange(0, n - 1), axis=axis))
+    with np.errstate(invalid="ignore"):
+        jump = np.abs(zq - zp) > tol
+        before = np.concatenate([np.take(filled, [0], axis=axis), take(0, -2)], axis=axis)
+        after = np.concatenate([take(2, 0), np.take(filled, [n - 1], axis=axis)], axis=axis)
+        from_p = np.abs(zq - (2 * zp - before)) <= tol
+        from_q = np.abs(zp - (2 * zq - after)) <= tol
+    # Where depth is missing on either side, colour alone decides.
+    return ~jump | from_p | from_q | np.isnan(zp) | np.isnan(zq)
+
+
+def _components(candidate: np.ndarray, right: np.ndarray, down: np.ndarray) -> np.ndarray:
+    h, w = candidate.shape
+    index = np.arange(h * w).reshape(h, w)
+    rows = np.concatenate([index[:, :-1][right], index[:-1][down]])
+    cols = np.concatenate([index[:, 1:][right], index[1:][down]])
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(h * w, h * w))
+    _, comp = connected_components(graph, directed=False)
+    labels = comp.reshape(h, w) + 1
+    labels[~candidate] = 0
+    return labels
+
+
+def _split_stacks(labels: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Cut every component that stands in layers (see :func:`_layer_height`) at each
+    layer's height, from the bottom up."""
+    labels = labels.copy()
+    flat = labels.ravel()
+    z = points[..., 2].ravel()
+    xy = points[..., :2].reshape(-1, 2)
+    order = np.argsort(flat, kind="stable")
+    bounds = np.flatnonzero(np.diff(flat[order])) + 1
+    fresh = int(flat.max()) + 1
+    queue = [chunk for chunk in np.split(order, bounds) if flat[chunk[0]] > 0]
+    while queue:
+        chunk = queue.pop()
+        seen = chunk[np.isfinite(z[chunk])]
+        cut = _layer_height(z[seen], xy[seen]) if len(seen) >= 2 * STACK_LAYER else None
+        if cut is None:
+            continue
+        upper = chunk[np.isfinite(z[chunk]) & (z[chunk] > cut)]
+        flat[upper] = fresh
+        fresh += 1
+        queue.append(upper)
+        queue.append(np.setdiff1d(chunk, upper, assume_unique=True))
+    return labels
+
+
+STACK_BIN = 0.004  # m: height bins of a component's points
+STACK_STEP = 0.01  # m: how much narrower or further back an upper layer must be
+STACK_LAYER = 30  # px: the least pixels of each layer
+
+
+def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
+    """The height of the lowest top face inside a component with a narrower or set-back
+    layer standing on it (None: one layer).
+
+    A top face puts many points into one height bin (a vertical face about a row's worth);
+    above it the points must span less x (an upper object's footprint lies inside the lower
+    one's) or start further back; an occluder in front hides the lower part instead, which
+    makes the lower layer the narrower one and is not cut.
+    """
+    k = np.floor((z - z.min()) / STACK_BIN).astype(np.int64)
+    counts = np.bincount(k)
+    typical = max(float(np.median(counts[counts > 0])), 2.0)
+    for b in np.flatnonzero(counts >= 3 * typical):
+        below, above = k < b, k > b + 1
+        if below.sum() < STACK_LAYER or above.sum() < STACK_LAYER:
+            continue
+        lo_b, hi_b = np.percentile(xy[below, 0], (5, 95))
+        lo_a, hi_a = np.percentile(xy[above, 0], (5, 95))
+        front_b, front_a = np.percentile(xy[below, 1], 95), np.percentile(xy[above, 1], 95)
+        narrower = (lo_a - lo_b >= STACK_STEP and hi_b - hi_a >= -STACK_STEP / 2) or \
+                   (hi_b - hi_a >= STACK_STEP and lo_a - lo_b >= -STACK_STEP / 2)
+        if narrower or (front_b - front_a >= STACK_STEP and lo_a >= lo_b - STACK_STEP / 2
+                        and hi_a <= hi_b + STACK_STEP / 2):
+            return float(z.min() + (b + 1.5) * STACK_BIN)
+    return None
+
+
+def _absorb_specks(labels: np.ndarray, z: np.ndarray, rounds: int = 8) -> np.ndarray:
+    """Specks take the label of the 4-neighbour nearest in depth (a few rounds inwards)."""
+    counts = np.bincount(labels.ravel())
+    speck = (counts[labels] < SMALLEST) & (labels > 0)
+    labels = np.where(speck, -1, labels)
+    zf = np.where(np.isfinite(z), z, np.inf)
+    for _ in range(rounds):
+        todo = labels == -1
+        if not todo.any():
+            break
+        best = np.full(labels.shape, np.inf)
+        pick = labels.copy()
+        for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            nl = _shifted(labels, dr, dc, -1)
+            nz = _shifted(zf, dr, dc, np.inf)
+            with np.errstate(invalid="ignore"):
+                gap = np.abs(nz - zf)
+            gap = np.where(np.isfinite(gap), gap, 1e3)
+            better = todo & (nl > 0) & (gap < best)
+            best = np.where(better, gap, best)
+            pick = np.where(better, nl, pick)
+        labels = pick
+    return np.where(labels < 0, 0, labels)
+
+
+def _shifted(image: np.ndarray, dr: int, dc: int, fill) -> np.ndarray:
+    """image[r + dr, c + dc], ``fill`` beyond the border."""
+    out = np.full_like(image, fill)
+    h, w = image.shape
+    out[max(-dr, 0):h - max(dr, 0), max(-dc, 0):w - max(dc, 0)] = \
+        image[max(dr, 0):h - max(-dr, 0), max(dc, 0):w - max(-dc, 0)]
+    return out
+
+
+def _renumber(labels: np.ndarray) -> np.ndarray:
+    """Labels 1..K in raster order of first pixel, 0 kept."""
+    flat = labels.ravel()
+    uniq, first = np.unique(flat, return_index=True)
+    order = uniq[np.argsort(first)]
+    order = order[order > 0]
+    lut = np.zeros(int(flat.max()) + 1, np.int32)
+    lut[order] = np.arange(1, len(order) + 1, dtype=np.int32)
+    return lut[labels]
+
+
+def match_instances(found: np.ndarray, truth: np.ndarray, smallest: int = 50,
+                    iou: float = 0.5) -> dict[int, int]:
+    """True label -> found label for every true object (of at least ``smallest`` visible
+    pixels) that one found segment overlaps at IoU >= ``iou`` (at most one can, for iou > 0.5;
+    at 0.5 the larger overlap wins)."""
+    pairs = truth.astype(np.int64) * (int(found.max()) + 1) + found
+    both = np.bincount(pairs.ravel())
+    t_size = np.bincount(truth.ravel())
+    f_size = np.bincount(found.ravel())
+    nz = np.flatnonzero(both)
+    t_lab, f_lab = np.divmod(nz, int(found.max()) + 1)
+    keep = (t_lab > 0) & (f_lab > 0)
+    t_lab, f_lab, inter = t_lab[keep], f_lab[keep], both[nz][keep]
+    union = t_size[t_lab] + f_size[f_lab] - inter
+    score = inter / union
+    out: dict[int, int] = {}
+    best: dict[int, float] = {}
+    for t, f, s in zip(t_lab.tolist(), f_lab.tolist(), score.tolist(), strict=True):
+        if s >= iou and t_size[t] >= smallest and s > best.get(t, 0.0):
+            out[t], best[t] = f, s
+    return out

@@ -1,0 +1,90 @@
+"""Object identity across frames, for segments that come without names (RGB-D segmentation).
+
+Each segment of a new frame is matched to one of the objects seen before, or becomes a new one
+(ids ``seen1``, ``seen2`` ... in order of first sight). The cue that survives a move is colour:
+an object's mean chromaticity (colour over brightness, so shading and exposure leave it) is
+the same wherever it goes, while its place changes only for the object the robot moved (and
+what stood on it). So the cost of a match is the chromaticity distance plus, at a much lower
+weight, how far the estimate's centre moved; two objects of one colour are told apart by where
+they are. Matches are chosen together (the assignment problem, scipy's
+``linear_sum_assignment``), and an object that is hidden now keeps its id for when it shows
+again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from staxbt.perception.objects import ObservedObject
+
+CHROMA_SCALE = 0.01  # chromaticity distance worth one unit of cost
+PLACE_SCALE = 0.25  # m of the centre's move worth one unit of cost
+CHROMA_GATE = 0.04  # a larger chromaticity distance is never the same object
+
+
+@dataclass(frozen=True)
+class Track:
+    """One object seen before: its id, mean chromaticity and estimated centre (shelf frame)."""
+
+    id: str
+    chroma: tuple[float, float, float]
+    centre: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """Every object seen so far, and how many ids were handed out."""
+
+    tracks: tuple[Track, ...] = ()
+    issued: int = 0
+
+    def assign(self, objects: Sequence[ObservedObject],
+               chroma: dict[int, np.ndarray]) -> tuple[dict[int, str], Tracks]:
+        """Segment label -> object id for ``objects`` of this frame, and the tracks after it."""
+        labels = [o.label for o in objects]
+        found = {o.label: (np.asarray(chroma[o.label]), _centre(o)) for o in objects}
+        names: dict[int, str] = {}
+        if self.tracks and labels:
+            cost = np.array([[_cost(found[label], t) for t in self.tracks] for label in labels])
+            rows, cols = linear_sum_assignment(np.minimum(cost, 1e6))
+            for r, c in zip(rows, cols, strict=True):
+                if cost[r, c] < np.inf:
+                    names[labels[r]] = self.tracks[c].id
+        issued = self.issued
+        for label in labels:
+            if label not in names:
+                issued += 1
+                names[label] = f"seen{issued}"
+        updated = {t.id: t for t in self.tracks}
+        for label, (c, centre) in found.items():
+            updated[names[label]] = Track(names[label], tuple(float(v) for v in c),
+                                          tuple(float(v) for v in centre))
+        return names, Tracks(tuple(updated.values()), issued)
+
+
+def _centre(o: ObservedObject) -> np.ndarray:
+    p = o.inner
+    return np.array([(p.x0 + p.x1) / 2, (p.y0 + p.y1) / 2, (p.z0 + p.z1) / 2])
+
+
+def _cost(found: tuple[np.ndarray, np.ndarray], track: Track) -> float:
+    chroma, centre = found
+    distance = float(np.linalg.norm(chroma - np.asarray(track.chroma)))
+    if distance > CHROMA_GATE:
+        return np.inf
+    moved = float(np.linalg.norm(centre - np.asarray(track.centre)))
+    return distance / CHROMA_SCALE + moved / PLACE_SCALE
+
+
+def segment_chroma(rgb: np.ndarray, segmentation: np.ndarray) -> dict[int, np.ndarray]:
+    """Each label's mean chromaticity (r, g, b shares of its pixels' mean colour)."""
+    flat = segmentation.ravel()
+    n = int(flat.max()) + 1
+    sums = np.stack([np.bincount(flat, rgb[..., c].ravel().astype(np.float64), n)
+                     for c in range(3)], axis=1)
+    return {label: sums[label] / max(sums[label].sum(), 1.0) for label in range(1, n)
+            if sums[label].sum() > 0}
