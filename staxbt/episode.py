@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 from staxbt.config import Config
 from staxbt.perception.belief import Belief, perceive
 from staxbt.perception.depth import NoUsableDepthError
+from staxbt.perception.tracking import IdentityAudit
 from staxbt.policies.base import PolicyBase, PolicySpec, make_policy
 from staxbt.render.camera import Camera
 from staxbt.robots.base import Outcome, Robot
@@ -49,6 +50,7 @@ class EpisodeResult:
     final_visibility: float = 0.0
     true_final_visibility: float | None = None
     true_success: bool | None = None
+    identity_switches: int | None = None  # RGB-D segmentation in simulation (IdentityAudit)
 
     @property
     def steps(self) -> int:
@@ -99,6 +101,7 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         return _scored(robot, EpisodeResult(False, failure_reason=str(exc)), threshold)
     result = EpisodeResult(False, initial_visibility=belief.visibility)
     perceive_s = time.perf_counter() - start
+    audit = _audit(robot, config, belief, result)
     while belief.visibility < threshold:
         if result.steps >= horizon:
             result.failure_reason = f"horizon of {horizon} steps reached"
@@ -118,6 +121,8 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         except NoUsableDepthError as exc:
             blind = exc  # the step was made; what it did cannot be seen
         perceive_s = time.perf_counter() - start
+        if audit is not None and blind is None:
+            _check(audit, robot, belief, result)
         result.records.append(StepRecord(action, outcome, belief.visibility, decision,
                                          len(ranked), refused))
         if blind is not None:
@@ -135,6 +140,23 @@ def _scored(robot: Robot, result: EpisodeResult, threshold: float) -> EpisodeRes
         result.true_final_visibility = true_visibility()
         result.true_success = result.true_final_visibility >= threshold
     return result
+
+
+def _audit(robot: Robot, config: Config, belief: Belief,
+           result: EpisodeResult) -> IdentityAudit | None:
+    """An identity audit of the episode's frames, where perception names objects itself and
+    a simulator knows the truth."""
+    if config.perception.segmentation != "rgbd" or not hasattr(robot, "true_segmentation"):
+        return None
+    audit = IdentityAudit()
+    _check(audit, robot, belief, result)
+    return audit
+
+
+def _check(audit: IdentityAudit, robot: Robot, belief: Belief, result: EpisodeResult) -> None:
+    truth, labels = robot.true_segmentation()
+    audit.check(belief.observation.segmentation, belief.observation.labels, truth, labels)
+    result.identity_switches = audit.switches
 
 
 def run_trial(scene: Scene, policy: str | PolicySpec, config: Config,

@@ -4,10 +4,9 @@ A real camera gives colour, depth, intrinsics and a pose, never object labels. T
 classical pipeline (OpenCV and numpy; no network to train or ship), in the camera's own frame:
 
 1. **The shelf first.** Every pixel's depth becomes a shelf-frame point (the camera's pose);
-   points on or beyond the interior's walls, floor, ceiling and back (within the sensor's
-   noise) are the shelf, unless their colour says otherwise: an object's foot on the floor
-   or its side against a wall keeps its pixels. Pixels without depth are the shelf when they
-   have its colour.
+   points beyond the interior's walls, floor, ceiling and back (by more than the sensor's
+   noise) are the shelf, and so is every pixel of the shelf's colour, whatever its depth
+   reads; an object's foot on the floor or its side against a wall keeps its pixels.
 2. **Links between neighbours.** Two 4-neighbours belong together when their chromaticity
    (colour over brightness: shading and exposure change brightness, not chromaticity) agrees
    and the depth between them is continuous: no jump, or a jump that the surface's own slope
@@ -56,7 +55,7 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, config: Config) 
     smooth_right, smooth_down = _continuous(z, valid, sigma, 1), _continuous(z, valid, sigma, 0)
     right, down = _links(chroma, candidate, smooth_right, smooth_down)
     labels = _components(candidate, right, down)
-    labels = _absorb_specks(labels, z)
+    labels = _absorb_specks(labels, z, chroma)
     labels = _merge_regions(labels, chroma, smooth_right, smooth_down)
     labels = _split_stacks(labels, camera.unproject(np.where(valid, z, np.nan)))
     return _renumber(labels)
@@ -81,9 +80,10 @@ def _shelf_pixels(z: np.ndarray, valid: np.ndarray, chroma: np.ndarray, camera: 
     # Beyond a plane by more than the band: only the shelf (or noise) is there.
     beyond = ((np.abs(x) > half_w + band) | (y < -half_d - band) | (h < -band)
               | (h > shelf_cfg.height + band) | (y > half_d + band))
-    near = ((np.abs(x) > half_w - band) | (y < -half_d + band) | (h < band)
-            | (h > shelf_cfg.height - band))
-    return np.where(valid, beyond | (near & shelf_like), shelf_like)
+    # The shelf's colour is the shelf even where the depth reads an object (a structured-light
+    # camera's jitter lends a background pixel its neighbour's depth): no object has that
+    # colour (the generator's occluders are saturated; a real shelf's colour is configured).
+    return shelf_like | (valid & beyond)
 
 
 def _links(chroma: np.ndarray, candidate: np.ndarray, smooth_right: np.ndarray,
@@ -223,28 +223,43 @@ def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
     return None
 
 
-def _absorb_specks(labels: np.ndarray, z: np.ndarray, rounds: int = 8) -> np.ndarray:
-    """Specks take the label of the 4-neighbour nearest in depth (a few rounds inwards)."""
-    counts = np.bincount(labels.ravel())
+def _absorb_specks(labels: np.ndarray, z: np.ndarray, chroma: np.ndarray,
+                   rounds: int = 8) -> np.ndarray:
+    """Specks join a 4-neighbouring segment, round by round inwards: the one whose mean
+    colour is nearest the speck pixel's, nearest in depth as well where both have depth."""
+    n = int(labels.max()) + 1
+    counts = np.bincount(labels.ravel(), minlength=n)
     speck = (counts[labels] < SMALLEST) & (labels > 0)
+    big = ~speck & (labels > 0)
+    flat = np.where(big, labels, 0).ravel()
+    sums = np.stack([np.bincount(flat, chroma[..., c].ravel(), n) for c in range(3)], axis=1)
+    mean = sums / np.maximum(np.bincount(flat, minlength=n), 1)[:, None]
     labels = np.where(speck, -1, labels)
-    zf = np.where(np.isfinite(z), z, np.inf)
+    h, w = labels.shape
+    flat_labels, flat_z = labels.ravel(), z.ravel()
+    flat_chroma = chroma.reshape(-1, 3)
+    todo = np.flatnonzero(flat_labels == -1)
     for _ in range(rounds):
-        todo = labels == -1
-        if not todo.any():
+        if not len(todo):
             break
-        best = np.full(labels.shape, np.inf)
-        pick = labels.copy()
+        r, c = np.divmod(todo, w)
+        best = np.full(len(todo), np.inf)
+        pick = np.full(len(todo), -1)
         for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-            nl = _shifted(labels, dr, dc, -1)
-            nz = _shifted(zf, dr, dc, np.inf)
+            rr, cc = r + dr, c + dc
+            ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            nb = np.where(ok, rr * w + cc, 0)
+            nl = np.where(ok, flat_labels[nb], -1)
+            colour = np.linalg.norm(flat_chroma[todo] - mean[np.maximum(nl, 0)], axis=-1)
             with np.errstate(invalid="ignore"):
-                gap = np.abs(nz - zf)
-            gap = np.where(np.isfinite(gap), gap, 1e3)
-            better = todo & (nl > 0) & (gap < best)
-            best = np.where(better, gap, best)
+                gap = np.abs(flat_z[nb] - flat_z[todo]) / JUMP
+            cost = colour / CHROMA_LINK + np.where(np.isfinite(gap), gap, 0.0)
+            better = (nl > 0) & (cost < best)
+            best = np.where(better, cost, best)
             pick = np.where(better, nl, pick)
-        labels = pick
+        # Assigned together after the round, so a round spreads one pixel inwards.
+        flat_labels[todo] = pick
+        todo = todo[pick < 0]
     return np.where(labels < 0, 0, labels)
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from staxbt.perception.objects import ObservedObject
+from staxbt.perception.segmentation import match_instances
 
 CHROMA_SCALE = 0.01  # chromaticity distance worth one unit of cost
 PLACE_SCALE = 0.25  # m of the centre's move worth one unit of cost
@@ -88,3 +89,28 @@ def segment_chroma(rgb: np.ndarray, segmentation: np.ndarray) -> dict[int, np.nd
                      for c in range(3)], axis=1)
     return {label: sums[label] / max(sums[label].sum(), 1.0) for label in range(1, n)
             if sums[label].sum() > 0}
+
+
+class IdentityAudit:
+    """Identity switches over an episode, against the simulator's labels (evaluation only).
+
+    Each true object (at least 50 visible pixels) is matched to the perceived segment that
+    overlaps it at IoU >= 0.5; a switch is a true object matched under another id than the
+    last time it was matched (the multi-object-tracking count).
+    """
+
+    def __init__(self) -> None:
+        self.switches = 0
+        self._last: dict[str, str] = {}
+
+    def check(self, segmentation: np.ndarray, names: dict[int, str], truth: np.ndarray,
+              truth_labels: dict[str, int]) -> None:
+        """Count the switches of one frame (its level-view segmentation and names)."""
+        true_id = {label: oid for oid, label in truth_labels.items()}
+        for t, f in match_instances(segmentation, truth).items():
+            oid, seen = true_id.get(t), names.get(f)
+            if oid is None or seen is None:
+                continue
+            if self._last.get(oid, seen) != seen:
+                self.switches += 1
+            self._last[oid] = seen
