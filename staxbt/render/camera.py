@@ -18,7 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
-from staxbt.config import CameraConfig, SensorConfig
+from staxbt.config import CameraConfig, SensorConfig, ShelfConfig
 
 # Rotation taking camera-frame vectors to the shelf frame (columns: camera axes in shelf).
 R_SHELF_CAMERA = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
@@ -121,13 +121,14 @@ class Camera:
     def directions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Shelf-frame direction (dx, dy, dz) of every pixel's centre ray, per unit depth,
         each broadcastable to (H, W): the point at depth t is ``position + t * d``."""
-        if self.rotation is None:
-            sx, sz = self.ray_slopes()
-            return sx[None, :], np.full((1, 1), -1.0), sz[:, None]
         return self._directions
 
     @cached_property
     def _directions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # Cached for both: the ray caster asks for them once per object it casts.
+        if self.rotation is None:
+            sx, sz = self.ray_slopes()
+            return sx[None, :], np.full((1, 1), -1.0), sz[:, None]
         u = (np.arange(self.width) + 0.5 - self.cx) / self.fx
         v = (np.arange(self.height) + 0.5 - self.cy) / self.fy
         local = np.stack(np.broadcast_arrays(u[None, :], v[:, None], 1.0), axis=-1)
@@ -167,3 +168,20 @@ class Camera:
         return np.stack(np.broadcast_arrays(self.position[0] + dx * depth,
                                             self.position[1] + dy * depth,
                                             self.position[2] + dz * depth), axis=-1)
+
+
+def opening_problem(camera: Camera, shelf: ShelfConfig) -> str | None:
+    """None when the shelf opening's four corners and the back floor corners project in front
+    of ``camera`` and inside its image, else one sentence naming the first corner that fails."""
+    front, back = shelf.depth / 2, -shelf.depth / 2
+    corners = [("opening", (x, front, z)) for z in (0.0, shelf.height) for x in shelf.x_range]
+    corners += [("back floor", (x, back, 0.0)) for x in shelf.x_range]
+    u, v, depth = camera.project(np.array([p for _, p in corners]))
+    for (name, (x, y, z)), ui, vi, di in zip(corners, u, v, depth, strict=True):
+        where = f"the {name} corner (x={x:+.2f}, y={y:+.2f}, z={z:.2f})"
+        if not di > 0:
+            return f"cannot see the whole shelf: {where} lies behind the camera (depth {di:.2f} m)"
+        if not (0 <= ui < camera.width and 0 <= vi < camera.height):
+            return (f"cannot see the whole shelf: {where} projects to pixel ({ui:.0f}, {vi:.0f}), "
+                    f"outside the {camera.width}x{camera.height} image")
+    return None

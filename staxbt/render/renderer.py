@@ -3,6 +3,8 @@
 Depth is metres along the optical axis (float32); segmentation is the object's label per pixel
 with 0 for the shelf; RGB is Lambert-shaded flat colour. Visibility follows DESIGN.md §2:
 visible target pixels over the pixels of the target rendered alone on the empty shelf.
+Every function takes any camera pose (the ray caster's); the task measures visibility in the
+level view (:func:`visibility_for`).
 """
 
 from __future__ import annotations

@@ -7,15 +7,25 @@ and skip with SAPIEN's reason where there is none.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 import staxbt.robots.sim.robot as sim
 from staxbt.config import DEFAULT
+from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, observe_state
 from staxbt.render.raycast import shelf_interior
+from staxbt.robots.reach import stations
 from staxbt.robots.sim import SimError, SimRobot
-from staxbt.robots.sim.camera import vulkan_problem
+from staxbt.robots.sim.camera import (
+    _CAMERA_QUATERNION,
+    SapienCamera,
+    sapien_quaternion,
+    vulkan_problem,
+)
+from staxbt.robots.sim.world import ShelfWorld
 from staxbt.world.action import Action
 from staxbt.world.scene import Scene
 
@@ -35,6 +45,9 @@ HIDDEN = make_state([box("wall", (0.12, 0.08, 0.12), (0.0, 0.0, 0.0)),
                      cyl("c", 0.05, 0.15, (0.2, 0.1, 0.0))],
                     target=target_at(0.0, -0.15))
 PUSH = Action("push", "c", dx=0.08)
+# The Fetch's head camera: 0.55 m above the shelf floor, pitched 17 degrees down.
+HEAD = Camera.sensing(CONFIG.camera, dataclasses.replace(CONFIG.sensor, position=(0.0, 1.15, 0.55),
+                                                         tilt=17.0))
 
 
 def _needs_vulkan() -> None:
@@ -132,6 +145,31 @@ def test_the_frame_shows_an_object_where_the_physics_moved_it() -> None:
     assert columns[0] - columns[1] == pytest.approx(expected, rel=0.1)
     assert columns[1] == pytest.approx(columns[2], abs=0.5)
     assert np.percentile(depth_errors(after, project), 95) < DEPTH_P95
+
+
+def test_the_level_camera_keeps_its_quaternion_to_the_bit() -> None:
+    assert sapien_quaternion(Camera.from_config(CONFIG.camera)) == _CAMERA_QUATERNION
+
+
+def test_a_tilted_camera_agrees_with_the_project_renderer() -> None:
+    """SAPIEN's camera at the head pose against the ray caster on the unstepped world (the
+    bodies where the state puts them), away from edges."""
+    _needs_vulkan()
+    world = ShelfWorld(CONFIG, VISIBLE, stations(CONFIG), render=True)
+    objects = {o.id: o for o in VISIBLE.all_objects()}
+    ours = SapienCamera(world, CONFIG, HEAD, objects).observe(VISIBLE)
+    theirs = observe_state(VISIBLE, HEAD)
+    inner = _away_from_edges(theirs.segmentation)
+    assert float((ours.segmentation == theirs.segmentation)[inner].mean()) >= SEGMENTATION_AGREEMENT
+    errors = depth_errors(ours, theirs)
+    assert errors.size > 1000
+    assert np.percentile(errors, 95) < DEPTH_P95
+    assert errors.max() < DEPTH_MAX
+    shelf = CONFIG.shelf
+    _, _, opening = shelf_interior(HEAD, shelf.width, shelf.depth, shelf.height)
+    walls = (ours.segmentation == 0) & (theirs.segmentation == 0) & opening & inner
+    assert walls.sum() > 1000
+    assert np.abs(ours.depth - theirs.depth)[walls].max() < DEPTH_MAX
 
 
 def test_no_vulkan_is_a_sim_error_naming_the_reason(monkeypatch) -> None:

@@ -60,8 +60,12 @@ CYLINDER_SEGMENTS = 256
 # project's 0.45 (unlit) and 1.0 (lit head-on) exactly, and at most 10 % brighter in between.
 AMBIENT = 0.45**2.2
 SUN = (1.0 - AMBIENT) * math.pi
-# SAPIEN's camera frame is x forward, y left, z up; the project's looks along shelf -y with
-# image right along shelf -x: forward = -y, left = +x, up = +z, a quarter turn about z.
+# SAPIEN's camera frame is x forward, y left, z up; the project's optical frame is x right,
+# y down, z forward. Columns: SAPIEN's axes in the optical frame (forward = z, left = -x,
+# up = -y), so R_shelf_sapien = R_shelf_camera @ _SAPIEN_IN_OPTICAL.
+_SAPIEN_IN_OPTICAL = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+# The level camera's (forward = -y, left = +x, up = +z: a quarter turn about z), which
+# sapien_quaternion reproduces to the bit.
 _CAMERA_QUATERNION = (math.cos(-math.pi / 4), 0.0, 0.0, math.sin(-math.pi / 4))  # wxyz
 
 
@@ -77,6 +81,28 @@ def vulkan_problem() -> str | None:
         text = " ".join(str(exc).split()) or type(exc).__name__
         return f"SAPIEN could not create a render system: {text}"
     return None
+
+
+def sapien_quaternion(camera: Camera) -> tuple[float, float, float, float]:
+    """The orientation (w, x, y, z) of SAPIEN's camera frame in the shelf frame for
+    ``camera``'s pose (the world frame only raises it, so the same in SAPIEN's world)."""
+    m = camera.matrix @ _SAPIEN_IN_OPTICAL
+    # Shepperd's method: divide by the largest of the four candidates, for precision.
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    i = int(np.argmax([trace, m[0, 0], m[1, 1], m[2, 2]]))
+    if i == 0:
+        w = math.sqrt(1.0 + trace) / 2
+        q = (w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w),
+             (m[1, 0] - m[0, 1]) / (4 * w))
+    else:
+        a, b, c = (i - 1, i % 3, (i + 1) % 3)  # the axis whose component is largest, the others
+        big = math.sqrt(1.0 + m[a, a] - m[b, b] - m[c, c]) / 2
+        v = [0.0, 0.0, 0.0]
+        v[a] = big
+        v[b] = (m[b, a] + m[a, b]) / (4 * big)
+        v[c] = (m[c, a] + m[a, c]) / (4 * big)
+        q = ((m[c, b] - m[b, c]) / (4 * big), *v)
+    return tuple(float(x) for x in q)  # type: ignore[return-value]
 
 
 def _material(color: tuple[int, int, int] | np.ndarray) -> sapien.render.RenderMaterial:
@@ -130,7 +156,7 @@ class SapienCamera:
         mount.name = "camera"
         mount.add_component(self._sensor)
         px, py, pz = camera.position
-        mount.set_pose(sapien.Pose([px, py, pz + world.elevation], _CAMERA_QUATERNION))
+        mount.set_pose(sapien.Pose([px, py, pz + world.elevation], sapien_quaternion(camera)))
         scene.add_entity(mount)
 
     def _shelf_render(self) -> sapien.render.RenderBodyComponent:
