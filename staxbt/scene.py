@@ -4,6 +4,11 @@
     python -m staxbt.scene check scenes.jsonl
     python -m staxbt.scene render scenes.jsonl --index 3 --out scene3.png
     python -m staxbt.scene belief scenes.jsonl --index 3 --out belief3.png
+    python -m staxbt.scene belief --rgb rgb.png --depth depth.png --intrinsics camera.yaml \
+        --camera-pose pose.json --out belief.png
+
+The second form of ``belief`` perceives one frame saved from your own RGB-D camera (see
+staxbt/render/frame_files.py for the files).
 
 Exit status: 0 on success, 2 on bad input (the message names the file and the problem).
 """
@@ -17,10 +22,18 @@ from pathlib import Path
 
 import numpy as np
 
-from staxbt.cli import CliError, add_config_argument, check_objects, load_config, run_cli
+from staxbt.cli import (
+    CliError,
+    add_config_argument,
+    check_objects,
+    load_config,
+    register_bad_input,
+    run_cli,
+)
 from staxbt.config import LIMITS, Config
 from staxbt.perception.depth import restore
 from staxbt.render.camera import Camera
+from staxbt.render.frame_files import FrameError, load_frame
 from staxbt.render.images import depth_to_rgb, save_png, segmentation_to_rgb, side_by_side
 from staxbt.render.observation import Observation, observe_state
 from staxbt.render.renderer import target_visibility, visibility_for
@@ -28,6 +41,11 @@ from staxbt.render.sensor import Sensor, depth_metres
 from staxbt.world.generate import generate_scenes
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene, load_scene, load_scenes, save_scenes
+
+register_bad_input(FrameError)
+
+_FRAME_OPTIONS = ("rgb", "depth", "intrinsics", "camera_pose")
+NOISY_SENSORS = ("carmine", "l515")
 
 
 def _generate(args: argparse.Namespace, config: Config) -> int:
@@ -97,10 +115,86 @@ def _sensor_panels(exact: Observation, scene: Scene, config: Config) -> list[np.
 def _belief(args: argparse.Namespace, config: Config) -> int:
     from staxbt.actions.overlay import belief_overlay_for_scene
 
+    frame = _frame_form(args)
     _picture_out(args)
-    scene = load_scene(args.file, args.index, config.shelf)
+    if frame:
+        return _belief_of_frame(args, config)
+    index = args.index or 0
+    scene = load_scene(args.file, index, config.shelf)
     save_png(belief_overlay_for_scene(scene, config, scale=args.scale), args.out)
-    print(_describe(args.index, scene, config))
+    print(_describe(index, scene, config))
+    print(f"wrote the belief overlay to {args.out}")
+    return 0
+
+
+def _option(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _frame_form(args: argparse.Namespace) -> bool:
+    """Whether ``belief`` was given the image files (True) or a scene file (False); exactly
+    one of the two forms, else a CliError saying what is missing or extra."""
+    given = [n for n in _FRAME_OPTIONS if getattr(args, n) is not None]
+    forms = ("give a scene file (belief scenes.jsonl --index 3 --out x.png) or a saved frame "
+             "(belief --rgb RGB.png --depth DEPTH.png --intrinsics FILE --camera-pose FILE "
+             "--out x.png)")
+    if args.file is not None:
+        extra = [_option(n) for n in given]
+        extra += [o for o, v in (("--depth-scale", args.depth_scale), ("--sensor", args.sensor))
+                  if v is not None]
+        if extra:
+            raise CliError(f"belief: a scene file ({args.file}) and {', '.join(extra)} were "
+                           f"given; {forms}, not both")
+        return False
+    if not given:
+        raise CliError(f"belief: nothing to perceive; {forms}")
+    missing = [_option(n) for n in _FRAME_OPTIONS if n not in given]
+    if missing:
+        raise CliError(f"belief: missing {', '.join(missing)} (a saved frame needs --rgb, "
+                       "--depth, --intrinsics and --camera-pose)")
+    if args.index is not None:
+        raise CliError("belief: --index picks a scene of a scene file; a saved frame has none")
+    return True
+
+
+def _belief_of_frame(args: argparse.Namespace, config: Config) -> int:
+    """Perceive one frame saved from a real camera and draw its belief overlay."""
+    from staxbt.actions.generate import generate_actions
+    from staxbt.actions.overlay import belief_overlay
+    from staxbt.actions.planning import scene_from_belief
+    from staxbt.perception.belief import perceive
+    from staxbt.perception.depth import NoUsableDepthError
+
+    sensor = args.sensor or (config.sensor.model if config.sensor.model in NOISY_SENSORS
+                             else "carmine")
+    if sensor not in NOISY_SENSORS:
+        raise CliError(f"--sensor must be one of {', '.join(NOISY_SENSORS)} (the noise model "
+                       f"perception assumes of a real camera's depth), got {sensor!r}")
+    scale = 0.001 if args.depth_scale is None else args.depth_scale
+    frame = load_frame(args.rgb, args.depth, args.intrinsics, args.camera_pose, scale,
+                       config.shelf)
+    valid = float(np.isfinite(frame.depth).mean())
+    need = config.perception.min_valid_depth
+    if valid < need:  # perception would say so of the level view; say it of the file
+        raise CliError(f"depth {args.depth}: no usable depth: {valid:.0%} of the pixels "
+                       f"returned depth (at least {need:.0%} needed)")
+    config = config.with_overrides(perception={"segmentation": "rgbd"},
+                                   sensor={"model": sensor})
+    try:
+        belief = perceive(frame, config)
+    except NoUsableDepthError as exc:
+        raise CliError(f"depth {args.depth}: {exc}") from None
+    view = Camera.from_config(config.camera)
+    actions = generate_actions(scene_from_belief(belief), config, view)
+    picture = belief_overlay(belief, actions, scale=args.scale)
+    cam = frame.camera
+    print(f"frame {cam.width}x{cam.height} from {args.rgb} and {args.depth}: {valid:.0%} of the "
+          f"pixels returned depth; camera at ({', '.join(f'{v:.3f}' for v in cam.position)}) "
+          f"m, {'level' if cam.level else 'drawn into the level view'}; noise model {sensor}")
+    seen = "seen" if belief.target_seen else "not seen"
+    print(f"{len(belief.objects)} object(s) seen, target {seen}, target visibility estimate "
+          f"{belief.visibility:.3f}; {len(actions)} action(s) generated")
+    save_png(picture, args.out)
     print(f"wrote the belief overlay to {args.out}")
     return 0
 
@@ -119,11 +213,28 @@ def build_parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="validate a scene file, print target visibility")
     check.add_argument("file", type=Path)
     check.set_defaults(func=_check)
-    for name, func, what in (("render", _render, "RGB, depth and segmentation"),
-                             ("belief", _belief, "occupancy and generated actions")):
-        cmd = sub.add_parser(name, help=f"write a PNG of {what}")
-        cmd.add_argument("file", type=Path)
-        cmd.add_argument("--index", type=int, default=0, help="scene index in the file")
+    render = sub.add_parser("render", help="write a PNG of RGB, depth and segmentation")
+    render.add_argument("file", type=Path)
+    render.add_argument("--index", type=int, default=0, help="scene index in the file")
+    belief = sub.add_parser("belief", help="write a PNG of occupancy and generated actions, of "
+                            "a scene or of a frame saved from your own RGB-D camera")
+    belief.add_argument("file", type=Path, nargs="?", help="scene file (or give the frame's "
+                        "files below)")
+    belief.add_argument("--index", type=int, default=None, help="scene index in the file "
+                        "(default 0)")
+    belief.add_argument("--rgb", type=Path, help="8-bit colour image (PNG or JPEG)")
+    belief.add_argument("--depth", type=Path, help="depth registered to the RGB image: 16-bit "
+                        "PNG (units x --depth-scale) or 32-bit float metres (TIFF or .npy)")
+    belief.add_argument("--intrinsics", type=Path, help="JSON/TOML/YAML: width, height, fx, "
+                        "fy, cx, cy (or ROS CameraInfo K, or camera_calibration YAML)")
+    belief.add_argument("--camera-pose", type=Path, help="JSON/TOML/YAML: position [x, y, z] "
+                        "and quaternion [x, y, z, w], rotation (3x3) or tilt (degrees) of the "
+                        "optical frame in the shelf frame")
+    belief.add_argument("--depth-scale", type=float, default=None, help="metres per unit of a "
+                        "16-bit depth image (default 0.001: millimetres)")
+    belief.add_argument("--sensor", default=None, help="depth noise model: carmine or l515 "
+                        "(default: the config's, else carmine)")
+    for cmd, func in ((render, _render), (belief, _belief)):
         cmd.add_argument("--out", type=Path, required=True, help="output PNG")
         cmd.add_argument("--scale", type=int, default=2, help="pixel scale of the picture")
         cmd.set_defaults(func=func)
