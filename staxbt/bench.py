@@ -5,10 +5,15 @@
     python -m staxbt.bench --policies darss --scenes scenes.jsonl --out runs/y
     python -m staxbt.bench --preset noise --workers 2 --out runs/noise
 
-A policy may name the depth camera its frames come from, ``POLICY@SENSOR`` (``darss@carmine``:
-the ``[sensor] model`` of staxbt.render.sensor); without one the config's is used. Under a
-sensor model success is the robot's own verdict, from its estimated visibility; the table adds
-the success rate against the simulator's exact visibility and how often the two disagree.
+    python -m staxbt.bench --preset perception --workers 2 --out runs/perception
+
+A policy may name the frames it gets, ``POLICY@SENSOR[+rgbd][+head]``: the depth camera's
+model (``darss@carmine``: the ``[sensor] model`` of staxbt.render.sensor), RGB-D segmentation
+instead of the simulator's (``+rgbd``) and the camera pose (``+head``: the Fetch's head camera,
+``config.CAMERA_POSES``); without one the config's frames are used. Under a sensor model
+success is the robot's own verdict, from its estimated visibility; the table adds the success
+rate against the simulator's exact visibility and how often the two disagree, and with RGB-D
+segmentation the identity switches per episode.
 
 Every (policy, object count, scene index) episode is one row of ``DIR/trials.csv``, appended
 as soon as it finishes; restarted with the same arguments the benchmark skips the rows already
@@ -41,7 +46,7 @@ from staxbt.cli import (
     register_bad_input,
     run_cli,
 )
-from staxbt.config import LIMITS, SENSOR_MODELS, Config
+from staxbt.config import CAMERA_POSES, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Config
 from staxbt.episode import run_trial
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
@@ -52,7 +57,8 @@ register_bad_input(PolicyError)
 
 COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps",
            "mean_decision_s", "failure_reason", "final_visibility", "refused_attempts",
-           "max_decision_s", "true_success", "true_final_visibility", "wall_s"]
+           "max_decision_s", "true_success", "true_final_visibility", "wall_s",
+           "identity_switches"]
 
 PRESETS = {
     "table1": {"policies": "darss,baseline,oracle,mctsss:k=2,m=500",
@@ -62,6 +68,11 @@ PRESETS = {
     "noise": {"policies": ",".join(f"{p}@{s}" for p in ("darss", "mctsss:k=2,m=500")
                                    for s in SENSOR_MODELS),
               "objects": "6,10,16", "trials": 100},
+    # DARSS on what perception is given: the simulator's segmentation or RGB-D's, the level
+    # camera or the Fetch's head camera, exact frames or carmine's.
+    "perception": {"policies": ",".join(f"darss@{s}{seg}{pose}" for s in ("ideal", "carmine")
+                                        for pose in ("", "+head") for seg in ("", "+rgbd")),
+                   "objects": "6,10,16", "trials": 100},
 }
 
 
@@ -94,11 +105,31 @@ def _scene(n: int, index: int) -> Scene:
 
 
 def with_sensor(policy: str, config: Config) -> tuple[str, Config]:
-    """``darss@carmine`` -> ("darss", the config with that sensor model)."""
-    spec, _, sensor = policy.partition("@")
-    if not sensor:
+    """``darss@carmine+rgbd+head`` -> ("darss", the config with that sensor model, RGB-D
+    segmentation and the head camera's pose); see :func:`frame_options`."""
+    spec, _, frame = policy.partition("@")
+    if not frame:
         return spec, config
-    return spec, replace(config, sensor=replace(config.sensor, model=sensor))
+    sensor, segmentation, pose = frame_options(frame)
+    return spec, replace(config, sensor=replace(config.sensor, model=sensor, **CAMERA_POSES[pose]),
+                         perception=replace(config.perception, segmentation=segmentation))
+
+
+def frame_options(text: str) -> tuple[str, str, str]:
+    """``SENSOR[+rgbd][+POSE]`` -> (sensor model, segmentation, camera pose), or CliError."""
+    sensor, *extras = text.split("+")
+    if sensor not in SENSOR_MODELS:
+        raise CliError(f"unknown sensor model {sensor!r} (known: {', '.join(SENSOR_MODELS)})")
+    segmentation, pose = "simulator", "level"
+    for extra in extras:
+        if extra in SEGMENTATIONS:
+            segmentation = extra
+        elif extra in CAMERA_POSES:
+            pose = extra
+        else:
+            raise CliError(f"unknown frame option {extra!r} after {sensor!r} (known: "
+                           f"{', '.join((*SEGMENTATIONS, *CAMERA_POSES))})")
+    return sensor, segmentation, pose
 
 
 def _run(job: Job) -> dict:
@@ -119,7 +150,9 @@ def _run(job: Job) -> dict:
             "true_success": "" if result.true_success is None else int(result.true_success),
             "true_final_visibility": "" if result.true_final_visibility is None
             else f"{result.true_final_visibility:.4f}",
-            "wall_s": f"{time.perf_counter() - start:.3f}"}
+            "wall_s": f"{time.perf_counter() - start:.3f}",
+            "identity_switches": "" if result.identity_switches is None
+            else result.identity_switches}
 
 
 # --- bookkeeping ------------------------------------------------------------------------------
@@ -229,7 +262,8 @@ def summarise(rows: list[dict], policies: list[str], objects: list[int]) -> dict
             q1, med, q3 = (np.percentile(wins, [25, 50, 75]) if wins else (np.nan,) * 3)
             out[(p, n)] = {"trials": len(cell), "sr": 100.0 * len(wins) / len(cell),
                            "median": med, "q1": q1, "q3": q3,
-                           "decision_s": float(np.mean(times)), **_verdicts(cell)}
+                           "decision_s": float(np.mean(times)), **_verdicts(cell),
+                           **_switches(cell)}
     return out
 
 
@@ -245,6 +279,13 @@ def _verdicts(cell: list[dict]) -> dict:
     return {"true_sr": 100.0 * sum(truth) / n,
             "false_success": 100.0 * sum(s and not t for s, t in pairs) / n,
             "missed_success": 100.0 * sum(t and not s for s, t in pairs) / n}
+
+
+def _switches(cell: list[dict]) -> dict:
+    """Mean identity switches per episode, where perception named the objects itself."""
+    counts = [int(r["identity_switches"]) for r in cell
+              if r.get("identity_switches") not in (None, "")]
+    return {"switches": float(np.mean(counts))} if counts else {}
 
 
 def _num(x: float) -> str:
@@ -267,13 +308,17 @@ def table_markdown(summary: dict, policies: list[str], objects: list[int]) -> st
                      if c and "true_sr" in c else "" for c in cells]
             lines.append("|  | True SR | " + " | ".join(true) + " |")
             lines.append("|  | False / missed | " + " | ".join(wrong) + " |")
+        if any(c and "switches" in c for c in cells):
+            lines.append("|  | ID switches | " + " | ".join(
+                f"{c['switches']:.2f}" if c and "switches" in c else "" for c in cells) + " |")
         lines.append("|  | Steps | " + " | ".join(steps) + " |")
         lines.append("|  | Decision | " + " | ".join(secs) + " |")
     trials = sorted({c["trials"] for c in summary.values()})
     note = (f"\nSR: success rate (the robot's verdict); True SR: against the simulator's exact "
             f"visibility; False / missed: episodes it called a success that were not, and "
             f"the reverse; Steps: median (first – third quartile) over successful "
-            f"episodes; Decision: mean perception + ranking time per step. Trials per cell: "
+            f"episodes; Decision: mean perception + ranking time per step; ID switches: mean "
+            f"identity switches per episode (RGB-D segmentation). Trials per cell: "
             f"{', '.join(map(str, trials))}.\n")
     return "\n".join(lines) + "\n" + note
 
@@ -324,11 +369,15 @@ def split_policies(text: str) -> list[str]:
 
 def _policy_name(text: str) -> str:
     """The canonical ``POLICY[@SENSOR]`` name, or one clear error."""
-    spec, at, sensor = text.partition("@")
-    if at and sensor not in SENSOR_MODELS:
-        raise CliError(f"--policies: {text!r}: unknown sensor model {sensor!r} (known: "
-                       f"{', '.join(SENSOR_MODELS)})")
-    return str(parse_spec(spec)) + (f"@{sensor}" if at else "")
+    spec, at, frame = text.partition("@")
+    if at:
+        try:
+            sensor, segmentation, pose = frame_options(frame)
+        except CliError as exc:
+            raise CliError(f"--policies: {text!r}: {exc}") from None
+        frame = sensor + "".join(f"+{x}" for x in (segmentation, pose)
+                                 if x not in ("simulator", "level"))
+    return str(parse_spec(spec)) + (f"@{frame}" if at else "")
 
 
 def _int_list(text: str, name: str) -> list[int]:

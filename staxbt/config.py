@@ -40,6 +40,14 @@ RENDERERS = ("project", "sapien")
 SENSOR_MODELS = ("ideal", "carmine", "l515")
 # Who segments a frame into objects (staxbt.perception.segmentation).
 SEGMENTATIONS = ("simulator", "rgbd")
+# Named poses of the sensing camera ([sensor] fields). "head": the Fetch's head camera about
+# 1.1 m above the ground with the shelf floor at SimConfig.shelf_elevation (0.55 m), 0.9 m in
+# front of the opening, tilted 17 degrees down so the whole opening and the back of the floor
+# are in view (rows about 52-191 of 240).
+CAMERA_POSES: dict[str, dict[str, Any]] = {
+    "level": {},
+    "head": {"position": (0.0, 1.15, 0.55), "tilt": 17.0},
+}
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,13 @@ from staxbt.config import Config
 from staxbt.perception.depth import needs_restoring, restore
 from staxbt.perception.objects import ObservedObject, estimate_objects
 from staxbt.perception.occupancy import Occupancy, history, occupancy_model
-from staxbt.perception.rectify import effective_sensor, needs_rectifying, rectify
+from staxbt.perception.rectify import (
+    behind_object,
+    effective_sensor,
+    nearest_around,
+    needs_rectifying,
+    rectify,
+)
 from staxbt.perception.segmentation import segment
 from staxbt.perception.tracking import Tracks, segment_chroma
 from staxbt.perception.visibility import target_mask, target_segments, visibility
@@ -78,10 +84,14 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
     frame, config = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame
+    rectified = frame.camera != observation.camera
     mask = target_mask(frame, config.target)
+    if rectified:  # a target pixel beside a nearer object may be one showing through it
+        mask &= ~behind_object(frame.depth, (frame.segmentation > 0) & ~mask)
     objects = tuple(estimate_objects(frame, config, target_segments(frame, mask),
                                      restored.shapes if restored else None,
-                                     restored.measured if restored else None))
+                                     restored.measured if restored else None,
+                                     rays_past=not rectified))
     tracks = previous.tracks if previous else None
     if config.perception.segmentation == "rgbd":
         names, tracks = (tracks or Tracks()).assign(objects, segment_chroma(frame.rgb,
@@ -89,7 +99,8 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
         objects = tuple(replace(o, id=names[o.label]) for o in objects)
         frame = replace(frame, labels=names)
     model = occupancy_model(config, frame.camera)
-    occupancy = model.compute(frame.depth, [o.inner for o in objects], mask)
+    occupancy = model.compute(nearest_around(frame.depth) if rectified else frame.depth,
+                              [o.inner for o in objects], mask)
     ratio = config.target.aspect_ratio
     pixels_alone = frame.target_pixels_alone
     if pixels_alone is None and mask.any():

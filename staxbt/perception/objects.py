@@ -102,14 +102,17 @@ class _Segment:
 
 def estimate_objects(obs: Observation, config: Config, target: set[int] | None = None,
                      shapes: dict[int, str] | None = None,
-                     measured: np.ndarray | None = None) -> list[ObservedObject]:
+                     measured: np.ndarray | None = None,
+                     rays_past: bool = True) -> list[ObservedObject]:
     """Estimates for every labelled segment except the shelf's and the target's.
 
     ``target`` names the target's segments when the frame does not (by colour, on real
     frames); by default only ``obs.target_label`` is skipped. ``shapes`` are the shapes depth
     restoration fitted (:mod:`staxbt.perception.depth`), which then replace the exact-fit test
     of a noiseless frame; ``measured`` marks the pixels whose restored depth is measured, the
-    only ones trusted to say how deep an object certainly reaches.
+    only ones trusted to say how deep an object certainly reaches. ``rays_past`` False: the
+    frame's rays beside and above an object do not bound its depth (a rectified frame's were
+    never cast: the camera that took it saw the object from elsewhere).
     """
     skip = {SHELF_LABEL} | (target or set())
     if obs.target_label is not None:
@@ -127,7 +130,8 @@ def estimate_objects(obs: Observation, config: Config, target: set[int] | None =
         raw[label] = _Segment(label, rows, cols, d, points,
                               None if measured is None else measured[rows, cols])
     fitted = shapes or {}
-    fits = {label: _fit(s, obs, config, fitted.get(label)) for label, s in raw.items()}
+    fits = {label: _fit(s, obs, config, fitted.get(label), rays_past)
+            for label, s in raw.items()}
     return _with_supports(fits, raw, obs, config)
 
 
@@ -179,7 +183,8 @@ def _occluded(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
     return int((~nearer).sum()) < min(evidence, len(nearer))
 
 
-def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = None) -> _Fit:
+def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = None,
+         rays_past: bool = True) -> _Fit:
     cam, oc, pc = obs.camera, config.objects, config.perception
     flat, level, grow = pc.plane_tolerance, pc.level_tolerance, pc.size_margin
     margin = pc.occlusion_margin + (pc.restored_occlusion if _restored(config) else 0.0)
@@ -227,7 +232,8 @@ def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = Non
     back_seen = float(sure.min())
     # A restored top may sit a little high; the rays over it then bound the back too tight.
     back_bound = max(_back_from_top(s, on_top, z_max - _noise_slack(config), x_lo, x_hi, obs),
-                     _back_from_side(s, on_top, x_lo, x_hi, y_max, obs, flat))
+                     _back_from_side(s, on_top, x_lo, x_hi, y_max, obs, flat)) \
+        if rays_past else -np.inf
     depth_known = back_bound > -np.inf
     in_back = min(back_seen, y_max - d_min) if front_known else back_seen
     # The true front is at or before y_max, so the back is at most d_max behind y_max.

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 
 from staxbt.config import SensorConfig
@@ -30,7 +31,8 @@ from staxbt.render.observation import Observation
 from staxbt.render.sensor import depth_metres
 
 RESAMPLING_PX = 0.5  # the most a point lands from its pixel's centre ray
-SAME_SURFACE = 0.02  # m: neighbours this close in depth fill the hole between them
+EDGE_STEP = 0.012  # m: a neighbour this much nearer is another surface
+GAP_PX = 2  # a hole this many pixels from a sample is looked up in the source image
 _ROUNDS = 6  # rounds of label spreading into holes (pixels from a measured neighbour)
 
 
@@ -58,54 +60,112 @@ def effective_sensor(sensor: SensorConfig) -> SensorConfig:
 def rectify(obs: Observation, segmentation: np.ndarray, view: Camera) -> Observation:
     """``obs`` (any camera) drawn into the level ``view``: depth float32 metres with NaN for
     no depth, RGB, and ``segmentation``'s labels carried along."""
-    z = depth_metres(obs.depth)
+    z = _borrowed_depth(depth_metres(obs.depth), segmentation)
     valid = np.isfinite(z)
-    points = obs.camera.unproject(np.where(valid, z, 0.0))[valid]
-    u, v, d = view.project(points)
-    inside = (d > 0) & (u >= 0) & (u < view.width) & (v >= 0) & (v < view.height)
-    col = np.floor(u[inside]).astype(np.int64)
-    row = np.floor(v[inside]).astype(np.int64)
-    d = d[inside]
-    # The z-buffer: per view pixel, the nearest point (sorted by depth, first of each pixel).
-    order = np.argsort(d, kind="stable")
-    pixel = row[order] * view.width + col[order]
-    pixel, first = np.unique(pixel, return_index=True)
-    src = order[first]
+    points = obs.camera.unproject(np.where(valid, z, 0.0))
+    source = np.flatnonzero(valid.ravel())
+    depth, src = _splat(points.reshape(-1, 3)[source], view)
+    hit = src >= 0
+    src = np.where(hit, source[np.maximum(src, 0)], -1)
+    src = _fill_from_source(depth, src, z, points, obs.camera, view)
+    have = src >= 0
     shape = (view.height, view.width)
-    depth = np.full(view.height * view.width, np.nan)
-    depth[pixel] = d[src]
+    depth_out = np.full(view.height * view.width, np.nan)
+    _, _, d = view.project(points.reshape(-1, 3)[src[have]])
+    depth_out[have] = d
     labels = np.zeros(view.height * view.width, np.int32)
-    labels[pixel] = segmentation[valid][inside][src]
+    labels[have] = segmentation.ravel()[src[have]]
     rgb = np.zeros((view.height * view.width, 3), np.uint8)
     if obs.rgb is not None:
-        rgb[pixel] = obs.rgb[valid][inside][src]
-    depth, labels, rgb = _fill_gaps(depth.reshape(shape), labels.reshape(shape),
-                                    rgb.reshape(*shape, 3))
-    labels = _spread_labels(labels, depth)
-    return Observation(rgb, depth.astype(np.float32), labels, view)
+        rgb[have] = obs.rgb.reshape(-1, 3)[src[have]]
+    depth_out = depth_out.reshape(shape)
+    labels = _spread_labels(labels.reshape(shape), depth_out)
+    return Observation(rgb.reshape(*shape, 3), depth_out.astype(np.float32), labels, view)
 
 
-def _fill_gaps(depth: np.ndarray, labels: np.ndarray,
-               rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixels between two samples of one surface (left and right, or above and below, close
-    in depth and of one label) take their mean."""
-    hole = np.isnan(depth)
-    depth, labels, rgb = depth.copy(), labels.copy(), rgb.copy()
-    for axis in (1, 0):
-        a = [slice(None), slice(None)]
-        b = [slice(None), slice(None)]
-        m = [slice(None), slice(None)]
-        a[axis], m[axis], b[axis] = slice(0, -2), slice(1, -1), slice(2, None)
-        a, m, b = tuple(a), tuple(m), tuple(b)
-        with np.errstate(invalid="ignore"):
-            fill = hole[m] & (np.abs(depth[a] - depth[b]) < SAME_SURFACE) & \
-                (labels[a] == labels[b])
-        fill &= np.isnan(depth[m])
-        depth[m] = np.where(fill, (depth[a] + depth[b]) / 2, depth[m])
-        labels[m] = np.where(fill, labels[a], labels[m])
-        mean = ((rgb[a].astype(np.uint16) + rgb[b]) // 2).astype(np.uint8)
-        rgb[m] = np.where(fill[..., None], mean, rgb[m])
-    return depth, labels, rgb
+def _borrowed_depth(z: np.ndarray, segmentation: np.ndarray, rounds: int = 2) -> np.ndarray:
+    """An object's pixels without depth (an edge's dropout) given the depth of a neighbour of
+    the same segment, so their colour reaches the view too (the target's edge pixels are its
+    visibility); a nearest neighbour's depth, one pixel inwards per round."""
+    z = z.copy()
+    h, w = z.shape
+    for _ in range(rounds):
+        todo = np.isnan(z) & (segmentation > 0)
+        if not todo.any():
+            break
+        got = np.full(z.shape, np.nan)
+        for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            src = (slice(max(dr, 0), h + min(dr, 0)), slice(max(dc, 0), w + min(dc, 0)))
+            dst = (slice(max(-dr, 0), h - max(dr, 0)), slice(max(-dc, 0), w - max(dc, 0)))
+            near = np.full(z.shape, np.nan)
+            near[dst] = np.where(segmentation[src] == segmentation[dst], z[src], np.nan)
+            with np.errstate(invalid="ignore"):
+                got = np.where(np.isnan(got) | (near < got), near, got)
+        z = np.where(todo & ~np.isnan(got), got, z)
+    return z
+
+
+def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """A z-buffer of ``points`` in ``view``: per view pixel the nearest point's depth (NaN
+    where none lands) and its index in ``points`` (-1)."""
+    u, v, d = view.project(points)
+    inside = np.flatnonzero((d > 0) & (u >= 0) & (u < view.width) & (v >= 0) & (v < view.height))
+    pixel = np.floor(v[inside]).astype(np.int64) * view.width + np.floor(u[inside]).astype(
+        np.int64)
+    order = np.argsort(d[inside], kind="stable")  # nearest first: np.unique keeps the first
+    pixel, first = np.unique(pixel[order], return_index=True)
+    depth = np.full(view.height * view.width, np.nan)
+    src = np.full(view.height * view.width, -1)
+    depth[pixel] = d[inside][order][first]
+    src[pixel] = inside[order][first]
+    return depth, src
+
+
+def _fill_from_source(depth: np.ndarray, src: np.ndarray, z: np.ndarray, points: np.ndarray,
+                      camera: Camera, view: Camera) -> np.ndarray:
+    """View pixels no point landed on, looked up in the source image: a depth guessed from
+    the nearest surface around, projected into the camera, names the source pixel that
+    should show it; kept when that pixel's own point lands within a pixel of the view
+    pixel (the same surface, not something in front of or behind it)."""
+    shape = (view.height, view.width)
+    near = np.where(np.isnan(depth), np.inf, depth).reshape(shape).astype(np.float32)
+    guess = cv2.erode(near, np.ones((2 * GAP_PX + 1, 2 * GAP_PX + 1), np.uint8))
+    todo = np.flatnonzero((src < 0) & np.isfinite(guess.ravel()))
+    if not len(todo):
+        return src
+    rows, cols = np.divmod(todo, view.width)
+    ray = view.unproject(np.ones(shape))[rows, cols] - view.position
+    p = np.asarray(view.position) + ray * guess.ravel()[todo][:, None]
+    u, v, d = camera.project(p)
+    ok = (d > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    cand = np.where(ok, np.floor(v).astype(np.int64).clip(0, camera.height - 1) * camera.width
+                    + np.floor(u).astype(np.int64).clip(0, camera.width - 1), 0)
+    ok &= np.isfinite(z.ravel()[cand])
+    pu, pv, _ = view.project(points.reshape(-1, 3)[cand])
+    ok &= (np.abs(pu - (cols + 0.5)) <= 1.0) & (np.abs(pv - (rows + 0.5)) <= 1.0)
+    out = src.copy()
+    out[todo[ok]] = cand[ok]
+    return out
+
+
+def nearest_around(depth: np.ndarray) -> np.ndarray:
+    """Each pixel's depth as near as its nearest 8-neighbour's: what the occupancy reads on a
+    rectified frame. Where the level view's ray meets a surface between two of the camera's
+    samples (a top face seen at a grazing angle spans rows the camera sampled sparsely), a
+    sample from behind shows through; taking it would claim a line of sight past the
+    surface and rule out target poses that are possible."""
+    far = np.where(np.isfinite(depth), depth, np.inf).astype(np.float32)
+    near = cv2.erode(far, np.ones((3, 3), np.uint8))
+    return np.where(np.isfinite(near), near, depth).astype(depth.dtype)
+
+
+def behind_object(depth: np.ndarray, objects: np.ndarray) -> np.ndarray:
+    """Pixels with an 8-neighbour of ``objects`` (a mask) nearer by more than a depth edge
+    (see :func:`nearest_around`): on a rectified frame they may show what lies behind it."""
+    far = np.where(objects & np.isfinite(depth), depth, np.inf).astype(np.float32)
+    near = cv2.erode(far, np.ones((3, 3), np.uint8))
+    with np.errstate(invalid="ignore"):
+        return depth - near > EDGE_STEP
 
 
 def _spread_labels(labels: np.ndarray, depth: np.ndarray) -> np.ndarray:
