@@ -25,7 +25,6 @@ from staxbt.perception.depth import needs_restoring, restore
 from staxbt.perception.objects import ObservedObject, estimate_objects
 from staxbt.perception.occupancy import Occupancy, history, occupancy_model
 from staxbt.perception.rectify import (
-    behind_object,
     effective_sensor,
     nearest_around,
     needs_rectifying,
@@ -86,8 +85,6 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
     frame = restored.observation if restored else frame
     rectified = frame.camera != observation.camera
     mask = target_mask(frame, config.target)
-    if rectified:  # a target pixel beside a nearer object may be one showing through it
-        mask &= ~behind_object(frame.depth, (frame.segmentation > 0) & ~mask)
     objects = tuple(estimate_objects(frame, config, target_segments(frame, mask),
                                      restored.shapes if restored else None,
                                      restored.measured if restored else None,
@@ -99,8 +96,10 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
         objects = tuple(replace(o, id=names[o.label]) for o in objects)
         frame = replace(frame, labels=names)
     model = occupancy_model(config, frame.camera)
-    occupancy = model.compute(nearest_around(frame.depth) if rectified else frame.depth,
-                              [o.inner for o in objects], mask)
+    # The target's own pixels keep their depth: they are what the poses must explain.
+    depth = np.where(mask, frame.depth, nearest_around(frame.depth)) if rectified \
+        else frame.depth
+    occupancy = model.compute(depth, [o.inner for o in objects], mask)
     ratio = config.target.aspect_ratio
     pixels_alone = frame.target_pixels_alone
     if pixels_alone is None and mask.any():
@@ -122,11 +121,15 @@ def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config]:
         obs = replace(obs, segmentation=segment(obs.rgb, obs.depth, obs.camera, config),
                       labels={}, target_label=None, target_pixels_alone=None)
     view = Camera.from_config(config.camera)
-    if not needs_rectifying(obs.camera, view):
-        return obs, config
-    level = rectify(obs, obs.segmentation, view)
-    level = replace(level, labels=obs.labels, target_label=obs.target_label)
-    return level, replace(config, sensor=effective_sensor(config.sensor))
+    rectified = needs_rectifying(obs.camera, view)
+    if rectified:
+        obs = replace(rectify(obs, obs.segmentation, view), labels=obs.labels,
+                      target_label=obs.target_label)
+    if rectified or config.perception.segmentation == "rgbd":
+        # Neither frame is exact any more (resampled, or cut by a segmenter that can miss an
+        # edge by a pixel): perception restores it, as it does a real camera's.
+        config = replace(config, sensor=effective_sensor(config.sensor, rectified))
+    return obs, config
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:

@@ -27,6 +27,7 @@ import numpy as np
 from staxbt.config import Config
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, segments
+from staxbt.render.projection import column_span
 from staxbt.render.renderer import SHELF_LABEL
 from staxbt.world.geometry import Prism, box, cylinder
 from staxbt.world.objects import FLOOR
@@ -460,7 +461,17 @@ def _with_supports(fits: dict[int, _Fit], raw: dict[int, _Segment], obs: Observa
             color=tuple(int(c) for c in colour)))
     tol = config.perception.plane_tolerance
     out = [replace(o, outer=_clipped(o, out, tol)) for o in out]
+    if _restored(config):  # a restored segment's stray edge pixel is not the object's
+        out = [replace(o, columns=_inside_span(o.columns, column_span(o.outer, obs.camera)))
+               for o in out]
     return sorted(out, key=lambda o: o.label)
+
+
+def _inside_span(columns: tuple[int, int], span: tuple[int, int] | None) -> tuple[int, int]:
+    """The visible columns, clipped to the span of a prism certain to contain the object."""
+    if span is None or columns[1] < span[0] or columns[0] > span[1]:
+        return columns
+    return (max(columns[0], span[0]), min(columns[1], span[1]))
 
 
 def _restored(config: Config) -> bool:

@@ -31,6 +31,7 @@ from staxbt.render.observation import Observation
 from staxbt.render.sensor import depth_metres
 
 RESAMPLING_PX = 0.5  # the most a point lands from its pixel's centre ray
+TOP_BAND = 0.004  # m: how far below a segment's top its points count as its top face
 EDGE_STEP = 0.012  # m: a neighbour this much nearer is another surface
 GAP_PX = 2  # a hole this many pixels from a sample is looked up in the source image
 _ROUNDS = 6  # rounds of label spreading into holes (pixels from a measured neighbour)
@@ -41,11 +42,15 @@ def needs_rectifying(camera: Camera, view: Camera) -> bool:
     return camera != view
 
 
-def effective_sensor(sensor: SensorConfig) -> SensorConfig:
-    """The sensor model of a rectified frame: the camera's, with the resampling's half pixel
-    of lateral error added. An exact frame, rectified, becomes a lidar's without noise or bias
-    (the ``l515`` model's terms at zero) with that lateral error and half a millimetre per
-    metre of depth error (a point off its ray on a slanted surface)."""
+def effective_sensor(sensor: SensorConfig, resampled: bool = True) -> SensorConfig:
+    """The sensor model of a frame that is no longer the camera's exact one: resampled (a
+    rectified frame: the camera's model with the resampling's half pixel of lateral error
+    added) or cut by RGB-D segmentation (a pixel's label may be its neighbour's). An exact
+    frame becomes a lidar's without noise or bias (the ``l515`` model's terms at zero) with
+    half a pixel of lateral error and half a millimetre per metre of depth error (a point off
+    its ray on a slanted surface)."""
+    if not resampled and sensor.model != "ideal":
+        return sensor
     if sensor.model == "carmine":
         return replace(sensor, carmine_lateral_px=float(np.hypot(sensor.carmine_lateral_px,
                                                                   RESAMPLING_PX)))
@@ -63,11 +68,12 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera) -> Observa
     z = _borrowed_depth(depth_metres(obs.depth), segmentation)
     valid = np.isfinite(z)
     points = obs.camera.unproject(np.where(valid, z, 0.0))
-    source = np.flatnonzero(valid.ravel())
+    usable = valid & ~_faces_away(points, valid, segmentation, view)
+    source = np.flatnonzero(usable.ravel())
     depth, src = _splat(points.reshape(-1, 3)[source], view)
     hit = src >= 0
     src = np.where(hit, source[np.maximum(src, 0)], -1)
-    src = _fill_from_source(depth, src, z, points, obs.camera, view)
+    src = _fill_from_source(depth, src, usable, points, obs.camera, view)
     have = src >= 0
     shape = (view.height, view.width)
     depth_out = np.full(view.height * view.width, np.nan)
@@ -81,6 +87,28 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera) -> Observa
     depth_out = depth_out.reshape(shape)
     labels = _spread_labels(labels.reshape(shape), depth_out)
     return Observation(rgb.reshape(*shape, 3), depth_out.astype(np.float32), labels, view)
+
+
+def _faces_away(points: np.ndarray, valid: np.ndarray, segmentation: np.ndarray,
+                view: Camera) -> np.ndarray:
+    """Points of a top face above the view's camera, which the view would see from below,
+    through the object: each segment's highest points (within ``TOP_BAND`` of its top)
+    where that top is above the view's camera. The camera that took the frame, higher up,
+    saw the face; drawn into the view, a strip of it would show in front of what stands on
+    it."""
+    labels = np.where(valid, segmentation, 0).ravel()
+    z = points[..., 2].ravel()
+    order = np.lexsort((-z, labels))  # per label, highest first
+    sorted_labels = labels[order]
+    starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
+    counts = np.diff(np.r_[starts, len(order)])
+    # The top: the 5th highest point of a segment (a noisy point or two may stick out).
+    pick = np.minimum(starts + 4, starts + counts - 1)
+    top = np.full(int(labels.max()) + 1, np.inf)
+    top[sorted_labels[starts]] = z[order[pick]]
+    top[0] = np.inf
+    away = (top[labels] > view.position[2]) & (z > top[labels] - TOP_BAND)
+    return away.reshape(valid.shape)
 
 
 def _borrowed_depth(z: np.ndarray, segmentation: np.ndarray, rounds: int = 2) -> np.ndarray:
@@ -121,7 +149,7 @@ def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
     return depth, src
 
 
-def _fill_from_source(depth: np.ndarray, src: np.ndarray, z: np.ndarray, points: np.ndarray,
+def _fill_from_source(depth: np.ndarray, src: np.ndarray, usable: np.ndarray, points: np.ndarray,
                       camera: Camera, view: Camera) -> np.ndarray:
     """View pixels no point landed on, looked up in the source image: a depth guessed from
     the nearest surface around, projected into the camera, names the source pixel that
@@ -140,7 +168,7 @@ def _fill_from_source(depth: np.ndarray, src: np.ndarray, z: np.ndarray, points:
     ok = (d > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
     cand = np.where(ok, np.floor(v).astype(np.int64).clip(0, camera.height - 1) * camera.width
                     + np.floor(u).astype(np.int64).clip(0, camera.width - 1), 0)
-    ok &= np.isfinite(z.ravel()[cand])
+    ok &= usable.ravel()[cand]
     pu, pv, _ = view.project(points.reshape(-1, 3)[cand])
     ok &= (np.abs(pu - (cols + 0.5)) <= 1.0) & (np.abs(pv - (rows + 0.5)) <= 1.0)
     out = src.copy()
@@ -157,15 +185,6 @@ def nearest_around(depth: np.ndarray) -> np.ndarray:
     far = np.where(np.isfinite(depth), depth, np.inf).astype(np.float32)
     near = cv2.erode(far, np.ones((3, 3), np.uint8))
     return np.where(np.isfinite(near), near, depth).astype(depth.dtype)
-
-
-def behind_object(depth: np.ndarray, objects: np.ndarray) -> np.ndarray:
-    """Pixels with an 8-neighbour of ``objects`` (a mask) nearer by more than a depth edge
-    (see :func:`nearest_around`): on a rectified frame they may show what lies behind it."""
-    far = np.where(objects & np.isfinite(depth), depth, np.inf).astype(np.float32)
-    near = cv2.erode(far, np.ones((3, 3), np.uint8))
-    with np.errstate(invalid="ignore"):
-        return depth - near > EDGE_STEP
 
 
 def _spread_labels(labels: np.ndarray, depth: np.ndarray) -> np.ndarray:
