@@ -221,6 +221,10 @@ def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = Non
     d_min, d_max = oc.cuboid_depth[0], max(oc.cuboid_depth[1], 2 * oc.cylinder_radius[1])
     (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
     x_lo, x_hi = float(x.min()), float(x.max())
+    # The inner prism rests on measured pixels only: a restored frame's unmeasured ones (a
+    # hole given to the nearest segment) may lie beyond the object.
+    seen = s.sure if s.sure is not None and s.sure.sum() >= 3 else np.ones(len(x), bool)
+    in_lo, in_hi, in_top = float(x[seen].min()), float(x[seen].max()), float(z[seen].max())
     if shape == "ambiguous":
         return _ambiguous_fit(s, config, occ, pixel, top_out, top_known)
     # Only a front face is seen at one depth over two columns and two rows (a side face's
@@ -243,11 +247,11 @@ def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = Non
         in_back = max(in_back, min(out_back, y_max))
     # Image left is +x: a nearer left neighbour hides the high-x edge.
     # With one edge hidden, the object still spans w_min from its seen edge (known to a pixel).
-    in_x0 = min(x_lo, x_hi + pixel - w_min) if occ.right and not occ.left else x_lo
-    in_x1 = max(x_hi, x_lo - pixel + w_min) if occ.left and not occ.right else x_hi
+    in_x0 = min(in_lo, in_hi + pixel - w_min) if occ.right and not occ.left else in_lo
+    in_x1 = max(in_hi, in_lo - pixel + w_min) if occ.left and not occ.right else in_hi
     out_x0 = max(x_hi - w_max, xmin) if occ.right else x_lo - pixel
     out_x1 = min(x_lo + w_max, xmax) if occ.left else x_hi + pixel
-    inner = box(in_x0, in_x1, max(in_back, ymin), y_max, 0.0, z_max)
+    inner = box(in_x0, in_x1, max(in_back, ymin), y_max, 0.0, min(z_max, in_top))
     outer = box(min(out_x0, in_x0), max(out_x1, in_x1), min(out_back, inner.y0), front_out,
                 0.0, max(top_out, z_max))
     return _Fit("cuboid", inner, outer, y_max, z_max, top_known, depth_known and front_known,

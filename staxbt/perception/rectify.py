@@ -33,6 +33,7 @@ from staxbt.render.sensor import depth_metres
 RESAMPLING_PX = 0.5  # the most a point lands from its pixel's centre ray
 TOP_BAND = 0.004  # m: how far below a segment's top its points count as its top face
 EDGE_STEP = 0.012  # m: a neighbour this much nearer is another surface
+NEAR_PX = 3  # the occupancy's conservative neighbourhood (pixels each way)
 GAP_PX = 2  # a hole this many pixels from a sample is looked up in the source image
 _ROUNDS = 6  # rounds of label spreading into holes (pixels from a measured neighbour)
 
@@ -43,23 +44,23 @@ def needs_rectifying(camera: Camera, view: Camera) -> bool:
 
 
 def effective_sensor(sensor: SensorConfig, resampled: bool = True) -> SensorConfig:
-    """The sensor model of a frame that is no longer the camera's exact one: resampled (a
-    rectified frame: the camera's model with the resampling's half pixel of lateral error
-    added) or cut by RGB-D segmentation (a pixel's label may be its neighbour's). An exact
-    frame becomes a lidar's without noise or bias (the ``l515`` model's terms at zero) with
-    half a pixel of lateral error and half a millimetre per metre of depth error (a point off
-    its ray on a slanted surface)."""
-    if not resampled and sensor.model != "ideal":
+    """The sensor model perception assumes for a frame that is no longer the camera's exact
+    one: resampled (a rectified frame: the camera's model with the resampling's half pixel of
+    lateral error added) or cut by RGB-D segmentation (a pixel's label may be its
+    neighbour's). An exact frame is then taken for a ``carmine`` frame (the Fetch's camera):
+    its tolerances, measured to hold on such frames, cover a segmenter's or a resampling's
+    slips, which the exact-frame tolerances (tenths of a millimetre) do not."""
+    if sensor.model == "ideal":
+        sensor = replace(sensor, model="carmine")
+    elif not resampled:
+        return sensor
+    if not resampled:
         return sensor
     if sensor.model == "carmine":
         return replace(sensor, carmine_lateral_px=float(np.hypot(sensor.carmine_lateral_px,
                                                                   RESAMPLING_PX)))
-    if sensor.model == "l515":
-        return replace(sensor, l515_lateral_px=float(np.hypot(sensor.l515_lateral_px,
-                                                               RESAMPLING_PX)))
-    return replace(sensor, model="l515", l515_noise_per_m=5e-4, l515_bias=0.0,
-                   l515_lateral_px=RESAMPLING_PX, l515_flying_pixels=0.0, l515_edge_dropout=0.0,
-                   quantum=1e-5)
+    return replace(sensor, l515_lateral_px=float(np.hypot(sensor.l515_lateral_px,
+                                                           RESAMPLING_PX)))
 
 
 def rectify(obs: Observation, segmentation: np.ndarray, view: Camera) -> Observation:
@@ -92,10 +93,10 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera) -> Observa
 def _faces_away(points: np.ndarray, valid: np.ndarray, segmentation: np.ndarray,
                 view: Camera) -> np.ndarray:
     """Points of a top face above the view's camera, which the view would see from below,
-    through the object: each segment's highest points (within ``TOP_BAND`` of its top)
-    where that top is above the view's camera. The camera that took the frame, higher up,
-    saw the face; drawn into the view, a strip of it would show in front of what stands on
-    it."""
+    through the object: each segment's highest points (within ``TOP_BAND`` of its top, and
+    behind its front by as much) where that top is above the view's camera. The camera that
+    took the frame, higher up, saw the face; drawn into the view, a strip of it would show in
+    front of what stands on it."""
     labels = np.where(valid, segmentation, 0).ravel()
     z = points[..., 2].ravel()
     order = np.lexsort((-z, labels))  # per label, highest first
@@ -107,7 +108,12 @@ def _faces_away(points: np.ndarray, valid: np.ndarray, segmentation: np.ndarray,
     top = np.full(int(labels.max()) + 1, np.inf)
     top[sorted_labels[starts]] = z[order[pick]]
     top[0] = np.inf
-    away = (top[labels] > view.position[2]) & (z > top[labels] - TOP_BAND)
+    # The face, not the front edge below it: a point behind the segment's front.
+    y = points[..., 1].ravel()
+    front = np.full(len(top), -np.inf)
+    np.maximum.at(front, labels, np.where(np.isfinite(y), y, -np.inf))
+    away = (top[labels] > view.position[2]) & (z > top[labels] - TOP_BAND) & \
+        (y < front[labels] - TOP_BAND)
     return away.reshape(valid.shape)
 
 
@@ -183,14 +189,17 @@ def nearest_around(depth: np.ndarray) -> np.ndarray:
     sample from behind shows through; taking it would claim a line of sight past the
     surface and rule out target poses that are possible."""
     far = np.where(np.isfinite(depth), depth, np.inf).astype(np.float32)
-    near = cv2.erode(far, np.ones((3, 3), np.uint8))
+    size = 2 * NEAR_PX + 1
+    near = cv2.erode(far, np.ones((size, size), np.uint8))
     return np.where(np.isfinite(near), near, depth).astype(depth.dtype)
 
 
 def _spread_labels(labels: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """Pixels without depth take the label of the neighbour nearest in depth, round by round
-    from the measured ones (the conservative choice: a hole beside an object is the object,
-    so no target pose is ruled out by what was never seen)."""
+    from the measured ones (a hole beside an object is taken for the object: what was never
+    seen is not taken for a line of sight past it). Their depth stays unknown, for depth
+    restoration to draw from that segment's surfaces, and perception's certain (inner)
+    extents rest on measured pixels only."""
     labels = labels.copy()
     known = ~np.isnan(depth)
     near = np.where(known, depth, np.inf)
