@@ -209,7 +209,9 @@ def _lower_medians(seg: np.ndarray, depth: np.ndarray) -> np.ndarray:
 
 
 def _starts(sorted_keys: np.ndarray) -> np.ndarray:
-    """Where each run of equal keys begins in a sorted array."""
+    """Where each run of equal keys begins in a sorted array (none in an empty one)."""
+    if not len(sorted_keys):
+        return np.zeros(0, np.int64)
     return np.flatnonzero(np.concatenate(([True], sorted_keys[1:] != sorted_keys[:-1])))
 
 
