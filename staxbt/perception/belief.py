@@ -123,7 +123,7 @@ def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config]:
     view = Camera.from_config(config.camera)
     rectified = needs_rectifying(obs.camera, view)
     if rectified:
-        obs = replace(rectify(obs, obs.segmentation, view), labels=obs.labels,
+        obs = replace(rectify(obs, obs.segmentation, view, config.sensor), labels=obs.labels,
                       target_label=obs.target_label)
     if rectified or config.perception.segmentation == "rgbd":
         # Neither frame is exact any more (resampled, or cut by a segmenter that can miss an

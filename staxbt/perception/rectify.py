@@ -20,6 +20,7 @@ ray. :func:`effective_sensor` is the sensor model perception then assumes.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
 import cv2
@@ -28,9 +29,10 @@ import numpy as np
 from staxbt.config import SensorConfig
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
-from staxbt.render.sensor import depth_metres
+from staxbt.render.sensor import axial_sigma, depth_metres
 
 RESAMPLING_PX = 0.5  # the most a point lands from its pixel's centre ray
+STRAY = 0.006  # m: the least disagreement with its neighbours that drops a reading
 TOP_BAND = 0.004  # m: how far below a segment's top its points count as its top face
 EDGE_STEP = 0.012  # m: a neighbour this much nearer is another surface
 NEAR_PX = 3  # the occupancy's conservative neighbourhood (pixels each way)
@@ -63,10 +65,15 @@ def effective_sensor(sensor: SensorConfig, resampled: bool = True) -> SensorConf
                                                            RESAMPLING_PX)))
 
 
-def rectify(obs: Observation, segmentation: np.ndarray, view: Camera) -> Observation:
+def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
+            sensor: SensorConfig | None = None) -> Observation:
     """``obs`` (any camera) drawn into the level ``view``: depth float32 metres with NaN for
-    no depth, RGB, and ``segmentation``'s labels carried along."""
-    z = _borrowed_depth(depth_metres(obs.depth), segmentation)
+    no depth, RGB, and ``segmentation``'s labels carried along. ``sensor``: the camera's
+    noise model, to leave out readings that disagree with their own segment around them."""
+    z = depth_metres(obs.depth)
+    if sensor is not None and sensor.model != "ideal":
+        z = _without_strays(z, segmentation, sensor)
+    z = _borrowed_depth(z, segmentation)
     valid = np.isfinite(z)
     points = obs.camera.unproject(np.where(valid, z, 0.0))
     usable = valid & ~_faces_away(points, valid, segmentation, view)
@@ -115,6 +122,33 @@ def _faces_away(points: np.ndarray, valid: np.ndarray, segmentation: np.ndarray,
     away = (top[labels] > view.position[2]) & (z > top[labels] - TOP_BAND) & \
         (y < front[labels] - TOP_BAND)
     return away.reshape(valid.shape)
+
+
+def _without_strays(z: np.ndarray, segmentation: np.ndarray,
+                    sensor: SensorConfig) -> np.ndarray:
+    """Readings far from the median of their segment's 8-neighbours dropped: a structured-light
+    camera's lateral jitter lends an edge pixel its neighbour's depth, which in the camera's
+    own image only blurs the edge but, drawn as a 3-D point into another view, puts the
+    object's label on its neighbour's surface (below a stacked object's bottom, hiding the
+    contact it stands on)."""
+    h, w = z.shape
+    stack = []
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr == dc == 0:
+                continue
+            nz = np.full(z.shape, np.nan)
+            nl = np.full(z.shape, -1)
+            dst = (slice(max(-dr, 0), h - max(dr, 0)), slice(max(-dc, 0), w - max(dc, 0)))
+            src = (slice(max(dr, 0), h + min(dr, 0)), slice(max(dc, 0), w + min(dc, 0)))
+            nz[dst], nl[dst] = z[src], segmentation[src]
+            stack.append(np.where(nl == segmentation, nz, np.nan))
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN neighbourhoods
+        median = np.nanmedian(np.stack(stack), axis=0)
+        tol = np.maximum(STRAY, 3.0 * axial_sigma(sensor, np.nan_to_num(z, nan=1.0)))
+        stray = (segmentation > 0) & (np.abs(z - median) > tol)
+    return np.where(stray, np.nan, z)
 
 
 def _borrowed_depth(z: np.ndarray, segmentation: np.ndarray, rounds: int = 2) -> np.ndarray:
