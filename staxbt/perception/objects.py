@@ -34,6 +34,9 @@ from staxbt.world.objects import FLOOR
 
 _CIRCLE_SLACK = 3e-3  # m: how far a circle fitted on restored depth may be off (measured)
 _EVIDENCE = 2  # rows that must see past an edge on restored frames (one may be a slip)
+# On rectified frames (rays_past False): drawn from another view, a few rows beside an edge
+# may show what that view saw past a neighbour the level view would see instead.
+_EVIDENCE_RECTIFIED = 4
 
 
 @dataclass(frozen=True)
@@ -196,7 +199,8 @@ def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = Non
     on_top &= has_top
     pixel = float(s.depth.max()) / min(cam.fx, cam.fy)  # metres per pixel, at the farthest
     # On restored frames one pixel's edge may be a restoration's slip: two must agree.
-    occ = _Occlusion(s, obs, margin, _EVIDENCE if _restored(config) else 1)
+    evidence = (_EVIDENCE if rays_past else _EVIDENCE_RECTIFIED) if _restored(config) else 1
+    occ = _Occlusion(s, obs, margin, evidence)
     if has_top:
         top_out, top_known = z_max + grow, True
     elif not occ.top:

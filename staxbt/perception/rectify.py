@@ -32,7 +32,7 @@ from staxbt.render.observation import Observation
 from staxbt.render.sensor import axial_sigma, depth_metres
 
 RESAMPLING_PX = 0.5  # the most a point lands from its pixel's centre ray
-STRAY = 0.006  # m: the least disagreement with its neighbours that drops a reading
+STRAY = 0.003  # m: the least disagreement with its neighbours that drops a reading
 TOP_BAND = 0.004  # m: how far below a segment's top its points count as its top face
 EDGE_STEP = 0.012  # m: a neighbour this much nearer is another surface
 NEAR_PX = 3  # the occupancy's conservative neighbourhood (pixels each way)
@@ -73,6 +73,7 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     z = depth_metres(obs.depth)
     if sensor is not None and sensor.model != "ideal":
         z = _without_strays(z, segmentation, sensor)
+    measured = np.isfinite(z)
     z = _borrowed_depth(z, segmentation)
     valid = np.isfinite(z)
     points = obs.camera.unproject(np.where(valid, z, 0.0))
@@ -85,16 +86,38 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     have = src >= 0
     shape = (view.height, view.width)
     depth_out = np.full(view.height * view.width, np.nan)
-    _, _, d = view.project(points.reshape(-1, 3)[src[have]])
-    depth_out[have] = d
+    chosen = points.reshape(-1, 3)[src[have]]
+    _, _, d = view.project(chosen)
+    # On a top face the view's ray is what must meet the face's height: the chosen point is
+    # up to half a pixel off it, which on a face seen at a grazing angle is centimetres of
+    # depth and, read back along the ray, millimetres of height.
+    rows = np.flatnonzero(have) // view.width
+    slope = view.row_slope(rows)
+    flat = _horizontal(points).ravel()[src[have]] & (slope < -1e-3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        along = (chosen[:, 2] - view.position[2]) / slope
+    d = np.where(flat & (along > 0), along, d)
+    # A borrowed depth only places a pixel's colour and label; the view gets no depth there.
+    depth_out[have] = np.where(measured.ravel()[src[have]], d, np.nan)
     labels = np.zeros(view.height * view.width, np.int32)
     labels[have] = segmentation.ravel()[src[have]]
     rgb = np.zeros((view.height * view.width, 3), np.uint8)
     if obs.rgb is not None:
         rgb[have] = obs.rgb.reshape(-1, 3)[src[have]]
     depth_out = depth_out.reshape(shape)
-    labels = _spread_labels(labels.reshape(shape), depth_out)
+    labels = _spread_labels(labels.reshape(shape), depth_out, have.reshape(shape))
     return Observation(rgb.reshape(*shape, 3), depth_out.astype(np.float32), labels, view)
+
+
+def _horizontal(points: np.ndarray, step: int = 2) -> np.ndarray:
+    """Points on a horizontal face: their height changes less along the image's columns
+    (``step`` rows each way, a baseline the sensor's noise does not swamp) than their
+    place on the floor does."""
+    d = np.roll(points, -step, axis=0) - np.roll(points, step, axis=0)
+    with np.errstate(invalid="ignore"):
+        flat = np.abs(d[..., 2]) < 0.5 * np.hypot(d[..., 0], d[..., 1])
+    flat[:step], flat[-step:] = False, False
+    return flat
 
 
 def _faces_away(points: np.ndarray, valid: np.ndarray, segmentation: np.ndarray,
@@ -153,8 +176,9 @@ def _without_strays(z: np.ndarray, segmentation: np.ndarray,
 
 def _borrowed_depth(z: np.ndarray, segmentation: np.ndarray, rounds: int = 2) -> np.ndarray:
     """An object's pixels without depth (an edge's dropout) given the depth of a neighbour of
-    the same segment, so their colour reaches the view too (the target's edge pixels are its
-    visibility); a nearest neighbour's depth, one pixel inwards per round."""
+    the same segment, so their colour and label reach the view too (the target's edge pixels
+    are its visibility); a nearest neighbour's depth, one pixel inwards per round. Only a
+    place to draw them: the view gets no depth from them."""
     z = z.copy()
     h, w = z.shape
     for _ in range(rounds):
@@ -174,18 +198,27 @@ def _borrowed_depth(z: np.ndarray, segmentation: np.ndarray, rounds: int = 2) ->
 
 
 def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
-    """A z-buffer of ``points`` in ``view``: per view pixel the nearest point's depth (NaN
-    where none lands) and its index in ``points`` (-1)."""
+    """A z-buffer of ``points`` in ``view``: per view pixel, of the points on the nearest
+    surface (within ``EDGE_STEP`` of the nearest point), the one nearest the pixel's centre
+    ray; its depth (NaN where none lands) and its index in ``points`` (-1). Taking the
+    nearest point outright would pick, on a face seen at a grazing angle, the front of every
+    pixel's footprint: a top face would come out high."""
     u, v, d = view.project(points)
     inside = np.flatnonzero((d > 0) & (u >= 0) & (u < view.width) & (v >= 0) & (v < view.height))
-    pixel = np.floor(v[inside]).astype(np.int64) * view.width + np.floor(u[inside]).astype(
-        np.int64)
-    order = np.argsort(d[inside], kind="stable")  # nearest first: np.unique keeps the first
-    pixel, first = np.unique(pixel[order], return_index=True)
+    u, v, d = u[inside], v[inside], d[inside]
+    col, row = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    pixel = row * view.width + col
+    nearest = np.full(view.height * view.width, np.inf)
+    np.minimum.at(nearest, pixel, d)
+    keep = d <= nearest[pixel] + EDGE_STEP
+    off = (u - col - 0.5) ** 2 + (v - row - 0.5) ** 2
+    order = np.flatnonzero(keep)[np.lexsort((off[keep], pixel[keep]))]
+    pixel_k, first = np.unique(pixel[order], return_index=True)
+    chosen = order[first]
     depth = np.full(view.height * view.width, np.nan)
     src = np.full(view.height * view.width, -1)
-    depth[pixel] = d[inside][order][first]
-    src[pixel] = inside[order][first]
+    depth[pixel_k] = d[chosen]
+    src[pixel_k] = inside[chosen]
     return depth, src
 
 
@@ -228,15 +261,15 @@ def nearest_around(depth: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(near), near, depth).astype(depth.dtype)
 
 
-def _spread_labels(labels: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """Pixels without depth take the label of the neighbour nearest in depth, round by round
-    from the measured ones (a hole beside an object is taken for the object: what was never
+def _spread_labels(labels: np.ndarray, depth: np.ndarray, drawn: np.ndarray) -> np.ndarray:
+    """Pixels nothing was drawn into take the label of the neighbour nearest in depth, round
+    by round from the drawn ones (a hole beside an object is taken for the object: what was never
     seen is not taken for a line of sight past it). Their depth stays unknown, for depth
     restoration to draw from that segment's surfaces, and perception's certain (inner)
     extents rest on measured pixels only."""
     labels = labels.copy()
-    known = ~np.isnan(depth)
-    near = np.where(known, depth, np.inf)
+    known = drawn.copy()  # a pixel some point was drawn into keeps that point's label
+    near = np.where(~np.isnan(depth), depth, np.inf)
     h, w = labels.shape
     for _ in range(_ROUNDS):
         todo = ~known
