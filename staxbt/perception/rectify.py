@@ -20,7 +20,6 @@ ray. :func:`effective_sensor` is the sensor model perception then assumes.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import replace
 
 import cv2
@@ -166,11 +165,12 @@ def _without_strays(z: np.ndarray, segmentation: np.ndarray,
             src = (slice(max(dr, 0), h + min(dr, 0)), slice(max(dc, 0), w + min(dc, 0)))
             nz[dst], nl[dst] = z[src], segmentation[src]
             stack.append(np.where(nl == segmentation, nz, np.nan))
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN neighbourhoods
-        median = np.nanmedian(np.stack(stack), axis=0)
+    around = np.sort(np.stack(stack), axis=0)  # NaN (no such neighbour) sorts last
+    count = np.isfinite(around).sum(axis=0)
+    middle = np.take_along_axis(around, np.maximum(count - 1, 0)[None] // 2, axis=0)[0]
+    with np.errstate(invalid="ignore"):
         tol = np.maximum(STRAY, 3.0 * axial_sigma(sensor, np.nan_to_num(z, nan=1.0)))
-        stray = (segmentation > 0) & (np.abs(z - median) > tol)
+        stray = (segmentation > 0) & (count > 0) & (np.abs(z - middle) > tol)
     return np.where(stray, np.nan, z)
 
 
@@ -208,8 +208,10 @@ def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
     u, v, d = u[inside], v[inside], d[inside]
     col, row = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
     pixel = row * view.width + col
+    by_depth = np.lexsort((d, pixel))
+    starts = np.flatnonzero(np.r_[True, pixel[by_depth][1:] != pixel[by_depth][:-1]])
     nearest = np.full(view.height * view.width, np.inf)
-    np.minimum.at(nearest, pixel, d)
+    nearest[pixel[by_depth][starts]] = d[by_depth][starts]
     keep = d <= nearest[pixel] + EDGE_STEP
     off = (u - col - 0.5) ** 2 + (v - row - 0.5) ** 2
     order = np.flatnonzero(keep)[np.lexsort((off[keep], pixel[keep]))]

@@ -57,7 +57,9 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, config: Config) 
     labels = _components(candidate, right, down)
     labels = _absorb_specks(labels, z, chroma)
     labels = _merge_regions(labels, chroma, smooth_right, smooth_down)
-    labels = _split_stacks(labels, camera.unproject(np.where(valid, z, np.nan)))
+    points = camera.unproject(np.where(valid, z, np.nan))
+    labels = _split_stacks(labels, points)
+    labels = _join_pieces(labels, chroma, points, config)
     return _renumber(labels)
 
 
@@ -221,6 +223,47 @@ def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
                         and hi_a <= hi_b + STACK_STEP / 2):
             return float(z.min() + (b + 1.5) * STACK_BIN)
     return None
+
+
+PIECE_CHROMA = 0.012  # two pieces this close in mean chromaticity may be one object
+PIECE_FRONT = 0.01  # m: and their fronts this close
+
+
+def _join_pieces(labels: np.ndarray, chroma: np.ndarray, points: np.ndarray,
+                 config: Config) -> np.ndarray:
+    """Pieces of one object that a nearer one cuts apart joined again: segments that do
+    not touch, of one colour, with fronts at one depth, heights that overlap and a joint
+    width that one object could have (``[objects]`` sizes)."""
+    n = int(labels.max()) + 1
+    if n <= 2:
+        return labels
+    flat = labels.ravel()
+    pts = points.reshape(-1, 3)
+    ok = np.isfinite(pts[:, 0]) & (flat > 0)
+    sums = np.stack([np.bincount(flat, chroma[..., c].ravel(), n) for c in range(3)], axis=1)
+    count = np.bincount(flat, minlength=n)
+    mean = sums / np.maximum(count, 1)[:, None]
+    stats = {}
+    for label in np.unique(flat[ok]):
+        p = pts[ok & (flat == label)]
+        if len(p) < SMALLEST:
+            continue
+        stats[int(label)] = (np.percentile(p[:, 0], (2, 98)), np.percentile(p[:, 1], 98),
+                             np.percentile(p[:, 2], (2, 98)))
+    widest = max(config.objects.cuboid_width[1], 2 * config.objects.cylinder_radius[1])
+    root = np.arange(n)
+    keys = sorted(stats)
+    for i, a in enumerate(keys):
+        for b in keys[i + 1:]:
+            (xa, ya, za), (xb, yb, zb) = stats[a], stats[b]
+            if np.linalg.norm(mean[a] - mean[b]) >= PIECE_CHROMA or abs(ya - yb) > PIECE_FRONT:
+                continue
+            if min(za[1], zb[1]) - max(za[0], zb[0]) < 0.01:
+                continue  # one above the other: a stack of one colour, not one object
+            if max(xa[1], xb[1]) - min(xa[0], xb[0]) > widest:
+                continue
+            root[root == root[b]] = root[a]
+    return root[labels]
 
 
 def _absorb_specks(labels: np.ndarray, z: np.ndarray, chroma: np.ndarray,
