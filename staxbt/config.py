@@ -244,7 +244,7 @@ class ActionConfig:
     """Action generation (paper §4.3) and the first-order model of a move."""
 
     bins: int = 8  # B
-    push_min_distance: float = 0.01  # shorter pushes (and rearrangements) are not proposed
+    push_min_distance: float = 0.01  # shorter pushes are not proposed
     # The bluction tool enters above the object's top face; it needs this much headroom.
     tool_clearance: float = 0.03
     tool_width: float = 0.05  # width (x) of the tool's corridor from the opening to the grasp

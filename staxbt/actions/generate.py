@@ -17,7 +17,6 @@ consistent with what was seen. There are at most (2 + B) N + N^2 actions.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -269,9 +268,9 @@ class _Generator:
                 continue
             moved, place = found
             cx, cy = p.centre
-            if math.hypot(moved.centre[0] - cx, moved.centre[1] - cy) < self.p.push_min_distance \
+            if abs(moved.centre[0] - cx) < 1e-3 and abs(moved.centre[1] - cy) < 1e-3 \
                     and o.support == FLOOR:
-                continue  # (as good as) already there: no move shorter than a push's least
+                continue  # already there
             key = (round(moved.centre[0], 4), round(moved.centre[1], 4))
             if key in seen:
                 continue
