@@ -6,7 +6,8 @@
 segments them itself and rectifies them into the level view. Measured at ec9d365: SUCCESS
 after 16 steps, about 17 s of wall time (the trial itself 15.8 s); the level camera's frames
 reveal the same shelf in 6. The outcome is sensitive to perception and action generation:
-at 0f8d5cc and 6487f68 the same trial failed at the horizon of 20 steps.
+at 0f8d5cc, 6487f68 and ceb10c9 the same trial failed at the horizon of 20 steps (exact
+visibility 0.31 at the end); seeds 1 to 7 succeed from the head camera at ceb10c9.
 """
 
 from __future__ import annotations
