@@ -127,6 +127,11 @@ class _Generator:
         self.camera = camera
         self.p = config.actions
         self.shelf = config.shelf
+        # A move shorter than this changes nothing: a millimetre on the simulator's labels in
+        # the level view; on a frame perception redrew (RGB-D segments, rectified) a spot "as
+        # far back as free" wanders by millimetres from frame to frame, so a rearrangement
+        # must move as far as a push at least.
+        self.least = self.p.push_min_distance if scene.redrawn else 1e-3
         self.prisms = [o.outer for o in scene.objects] + list(scene.obstacles)
         self.ids = [o.id for o in scene.objects] + list(scene.obstacle_ids)
         self.index = {oid: i for i, oid in enumerate(self.ids)}
@@ -268,7 +273,7 @@ class _Generator:
                 continue
             moved, place = found
             cx, cy = p.centre
-            if abs(moved.centre[0] - cx) < 1e-3 and abs(moved.centre[1] - cy) < 1e-3 \
+            if abs(moved.centre[0] - cx) < self.least and abs(moved.centre[1] - cy) < self.least \
                     and o.support == FLOOR:
                 continue  # already there
             key = (round(moved.centre[0], 4), round(moved.centre[1], 4))
