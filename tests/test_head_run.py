@@ -3,11 +3,10 @@
 ``python -m staxbt.run --robot sim --config configs/fetch_head.toml`` on the default shelf
 (a generated 10-object shelf, seed 0): the sim robot's frames come from the head camera
 (position (0, 1.15, 0.55), tilted 17 degrees down) as a Carmine delivers them, perception
-segments them itself and rectifies them into the level view. Measured at ec9d365: SUCCESS
-after 16 steps, about 17 s of wall time (the trial itself 15.8 s); the level camera's frames
-reveal the same shelf in 6. The outcome is sensitive to perception and action generation:
-at 0f8d5cc, 6487f68 and ceb10c9 the same trial failed at the horizon of 20 steps (exact
-visibility 0.31 at the end); seeds 1 to 7 succeed from the head camera at ceb10c9.
+segments them itself and rectifies them into the level view. Measured: SUCCESS after 16
+steps, about 25 s of wall time (the level camera's frames reveal the same shelf in 6). The
+outcome is sensitive to perception and action generation: with no-op rearrangements allowed on
+redrawn frames (a 1 mm "already there" test) the same trial ran out of its 20 steps.
 """
 
 from __future__ import annotations
