@@ -244,12 +244,17 @@ def _join_pieces(labels: np.ndarray, chroma: np.ndarray, points: np.ndarray,
     count = np.bincount(flat, minlength=n)
     mean = sums / np.maximum(count, 1)[:, None]
     stats = {}
-    for label in np.unique(flat[ok]):
-        p = pts[ok & (flat == label)]
-        if len(p) < SMALLEST:
+    index = np.flatnonzero(ok)
+    order = index[np.argsort(flat[index], kind="stable")]
+    if not len(order):
+        return labels
+    bounds = np.flatnonzero(np.diff(flat[order])) + 1
+    for chunk in np.split(order, bounds):
+        if len(chunk) < SMALLEST:
             continue
-        stats[int(label)] = (np.percentile(p[:, 0], (2, 98)), np.percentile(p[:, 1], 98),
-                             np.percentile(p[:, 2], (2, 98)))
+        p = np.sort(pts[chunk], axis=0)  # 2nd and 98th percentiles, robust to strays
+        lo, hi = p[int(0.02 * (len(p) - 1))], p[int(0.98 * (len(p) - 1))]
+        stats[int(flat[chunk[0]])] = ((lo[0], hi[0]), hi[1], (lo[2], hi[2]))
     widest = max(config.objects.cuboid_width[1], 2 * config.objects.cylinder_radius[1])
     root = np.arange(n)
     keys = sorted(stats)
