@@ -253,7 +253,7 @@ def _join_pieces(labels: np.ndarray, chroma: np.ndarray, points: np.ndarray,
         if len(chunk) < SMALLEST:
             continue
         p = np.sort(pts[chunk], axis=0)  # 2nd and 98th percentiles, robust to strays
-        lo, hi = p[int(0.02 * (len(p) - 1))], p[int(0.98 * (len(p) - 1))]
+        lo, hi = _percentile(p, 0.02), _percentile(p, 0.98)
         stats[int(flat[chunk[0]])] = ((lo[0], hi[0]), hi[1], (lo[2], hi[2]))
     widest = max(config.objects.cuboid_width[1], 2 * config.objects.cylinder_radius[1])
     root = np.arange(n)
@@ -269,6 +269,14 @@ def _join_pieces(labels: np.ndarray, chroma: np.ndarray, points: np.ndarray,
                 continue
             root[root == root[b]] = root[a]
     return root[labels]
+
+
+def _percentile(ordered: np.ndarray, q: float) -> np.ndarray:
+    """np.percentile's (linear) q-quantile of each column of an already sorted array."""
+    pos = q * (len(ordered) - 1)
+    k = int(np.floor(pos))
+    nxt = min(k + 1, len(ordered) - 1)
+    return ordered[k] + (ordered[nxt] - ordered[k]) * (pos - k)
 
 
 def _absorb_specks(labels: np.ndarray, z: np.ndarray, chroma: np.ndarray,
