@@ -15,7 +15,8 @@ camera would deliver (``[sensor] model``):
 RGB gets per-pixel noise and a per-frame brightness gain (auto exposure) under both models.
 A simulator's privileged fields (the target's label and its pixel count alone) are dropped
 from a noisy frame, as no real camera supplies them; the instance segmentation stays (the
-simulator's, until perception segments RGB-D itself).
+simulator's; with ``[perception] segmentation = "rgbd"`` the robot drops it too and perception
+segments RGB-D itself).
 
 :func:`depth_metres` reads any of the encodings perception accepts: 16UC1 millimetres with 0
 for no return, 32FC1 metres with NaN, and float metres.
