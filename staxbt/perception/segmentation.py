@@ -29,7 +29,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from staxbt.config import Config
+from staxbt.perception.pixels import label_means
 from staxbt.render.camera import Camera
+from staxbt.render.observation import segments
 from staxbt.render.sensor import axial_sigma, depth_metres
 
 # Chromaticity distance (L2 over r, g, b shares) under which two neighbours share a colour:
@@ -49,15 +51,14 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, config: Config) 
     z = depth_metres(depth)
     valid = np.isfinite(z)
     chroma = _chromaticity(rgb)
-    shelf = _shelf_pixels(z, valid, chroma, camera, config)
-    candidate = ~shelf
     sigma = axial_sigma(config.sensor, np.where(valid, z, 1.0))
+    points = camera.unproject(np.where(valid, z, np.nan))
+    candidate = ~_shelf_pixels(points, valid, sigma, chroma, config)
     smooth_right, smooth_down = _continuous(z, valid, sigma, 1), _continuous(z, valid, sigma, 0)
     right, down = _links(chroma, candidate, smooth_right, smooth_down)
     labels = _components(candidate, right, down)
     labels = _absorb_specks(labels, z, chroma)
     labels = _merge_regions(labels, chroma, smooth_right, smooth_down)
-    points = camera.unproject(np.where(valid, z, np.nan))
     labels = _split_stacks(labels, points)
     labels = _join_pieces(labels, chroma, points, config)
     return _renumber(labels)
@@ -70,18 +71,18 @@ def _chromaticity(rgb: np.ndarray) -> np.ndarray:
     return smooth / (smooth.sum(axis=-1, keepdims=True) + 1.0)
 
 
-def _shelf_pixels(z: np.ndarray, valid: np.ndarray, chroma: np.ndarray, camera: Camera,
+def _shelf_pixels(points: np.ndarray, valid: np.ndarray, sigma: np.ndarray, chroma: np.ndarray,
                   config: Config) -> np.ndarray:
     shelf_cfg = config.shelf
     colour = np.asarray(shelf_cfg.color, np.float32)
     shelf_like = np.linalg.norm(chroma - colour / (colour.sum() + 1.0), axis=-1) < SHELF_CHROMA
-    points = camera.unproject(np.where(valid, z, 0.0))
-    band = np.maximum(PLANE_BAND, 3.0 * axial_sigma(config.sensor, np.where(valid, z, 1.0)))
+    band = np.maximum(PLANE_BAND, 3.0 * sigma)
     x, y, h = points[..., 0], points[..., 1], points[..., 2]
     half_w, half_d = shelf_cfg.width / 2, shelf_cfg.depth / 2
     # Beyond a plane by more than the band: only the shelf (or noise) is there.
-    beyond = ((np.abs(x) > half_w + band) | (y < -half_d - band) | (h < -band)
-              | (h > shelf_cfg.height + band) | (y > half_d + band))
+    with np.errstate(invalid="ignore"):  # no depth: NaN points, never beyond
+        beyond = ((np.abs(x) > half_w + band) | (y < -half_d - band) | (h < -band)
+                  | (h > shelf_cfg.height + band) | (y > half_d + band))
     # The shelf's colour is the shelf even where the depth reads an object (a structured-light
     # camera's jitter lends a background pixel its neighbour's depth): no object has that
     # colour (the generator's occluders are saturated; a real shelf's colour is configured).
@@ -104,9 +105,7 @@ def _merge_regions(labels: np.ndarray, chroma: np.ndarray, smooth_right: np.ndar
     """Join neighbouring regions whose mean chromaticities agree (means are far less noisy
     than pixels) along a boundary that is mostly continuous in depth."""
     n = int(labels.max()) + 1
-    flat = labels.ravel()
-    sums = np.stack([np.bincount(flat, chroma[..., c].ravel(), n) for c in range(3)], axis=1)
-    mean = sums / np.maximum(np.bincount(flat, minlength=n), 1)[:, None]
+    mean = label_means(labels, chroma, n)
     keys, smooth = [], []
     for axis, ok in ((1, smooth_right), (0, smooth_down)):
         a, b = _pairs(labels, axis)
@@ -237,24 +236,15 @@ def _join_pieces(labels: np.ndarray, chroma: np.ndarray, points: np.ndarray,
     n = int(labels.max()) + 1
     if n <= 2:
         return labels
-    flat = labels.ravel()
-    pts = points.reshape(-1, 3)
-    ok = np.isfinite(pts[:, 0]) & (flat > 0)
-    sums = np.stack([np.bincount(flat, chroma[..., c].ravel(), n) for c in range(3)], axis=1)
-    count = np.bincount(flat, minlength=n)
-    mean = sums / np.maximum(count, 1)[:, None]
+    mean = label_means(labels, chroma, n)
     stats = {}
-    index = np.flatnonzero(ok)
-    order = index[np.argsort(flat[index], kind="stable")]
-    if not len(order):
-        return labels
-    bounds = np.flatnonzero(np.diff(flat[order])) + 1
-    for chunk in np.split(order, bounds):
-        if len(chunk) < SMALLEST:
+    measured = np.where(np.isfinite(points[..., 0]), labels, 0)
+    for label, rows, cols in segments(measured):
+        if label == 0 or len(rows) < SMALLEST:
             continue
-        p = np.sort(pts[chunk], axis=0)  # 2nd and 98th percentiles, robust to strays
+        p = np.sort(points[rows, cols], axis=0)  # 2nd and 98th percentiles, robust to strays
         lo, hi = _percentile(p, 0.02), _percentile(p, 0.98)
-        stats[int(flat[chunk[0]])] = ((lo[0], hi[0]), hi[1], (lo[2], hi[2]))
+        stats[label] = ((lo[0], hi[0]), hi[1], (lo[2], hi[2]))
     widest = max(config.objects.cuboid_width[1], 2 * config.objects.cylinder_radius[1])
     root = np.arange(n)
     keys = sorted(stats)
@@ -286,10 +276,7 @@ def _absorb_specks(labels: np.ndarray, z: np.ndarray, chroma: np.ndarray,
     n = int(labels.max()) + 1
     counts = np.bincount(labels.ravel(), minlength=n)
     speck = (counts[labels] < SMALLEST) & (labels > 0)
-    big = ~speck & (labels > 0)
-    flat = np.where(big, labels, 0).ravel()
-    sums = np.stack([np.bincount(flat, chroma[..., c].ravel(), n) for c in range(3)], axis=1)
-    mean = sums / np.maximum(np.bincount(flat, minlength=n), 1)[:, None]
+    mean = label_means(np.where(speck, 0, labels), chroma, n)
     labels = np.where(speck, -1, labels)
     h, w = labels.shape
     flat_labels, flat_z = labels.ravel(), z.ravel()
@@ -317,15 +304,6 @@ def _absorb_specks(labels: np.ndarray, z: np.ndarray, chroma: np.ndarray,
         flat_labels[todo] = pick
         todo = todo[pick < 0]
     return np.where(labels < 0, 0, labels)
-
-
-def _shifted(image: np.ndarray, dr: int, dc: int, fill) -> np.ndarray:
-    """image[r + dr, c + dc], ``fill`` beyond the border."""
-    out = np.full_like(image, fill)
-    h, w = image.shape
-    out[max(-dr, 0):h - max(dr, 0), max(-dc, 0):w - max(dc, 0)] = \
-        image[max(dr, 0):h - max(-dr, 0), max(dc, 0):w - max(-dc, 0)]
-    return out
 
 
 def _renumber(labels: np.ndarray) -> np.ndarray:
