@@ -53,9 +53,7 @@ class PlanningScene:
     obstacles: tuple[Prism, ...] = ()
     obstacle_ids: tuple[str, ...] = ()
     view: View | None = None  # the observation masks are predicted against
-    # From a frame perception redrew itself (segmented from RGB-D, or rectified from another
-    # camera pose), whose estimates move by millimetres from frame to frame.
-    redrawn: bool = False
+    redrawn: bool = False  # from a frame perception drew itself (Belief.redrawn)
 
 
 def scene_from_belief(belief: Belief) -> PlanningScene:
@@ -79,9 +77,7 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
                                   o.columns, o.label))
     obs = belief.observation
     return PlanningScene(tuple(out), view=View(obs.depth, obs.segmentation),
-                         redrawn=belief.tracks is not None or (
-                             belief.delivered is not None
-                             and belief.delivered.camera != obs.camera))
+                         redrawn=belief.redrawn)
 
 
 def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,

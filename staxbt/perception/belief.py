@@ -70,6 +70,13 @@ class Belief:
     def target_seen(self) -> bool:
         return bool(self.target_mask.any())
 
+    @property
+    def redrawn(self) -> bool:
+        """Perception drew this frame itself: segmented it from RGB-D, or rectified it from
+        another camera pose (its estimates move by millimetres from frame to frame)."""
+        return self.tracks is not None or (self.delivered is not None
+                                           and self.delivered.camera != self.observation.camera)
+
     def object(self, object_id: str) -> ObservedObject:
         return self._by_id[object_id]
 
@@ -80,10 +87,9 @@ class Belief:
 def perceive(observation: Observation, config: Config, previous: Belief | None = None) -> Belief:
     """The belief after ``observation``; ``previous`` carries the occupancy history and the
     objects' identities."""
-    frame, config = _in_view(observation, config)
+    frame, config, rectified = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame
-    rectified = frame.camera != observation.camera
     mask = target_mask(frame, config.target)
     objects = tuple(estimate_objects(frame, config, target_segments(frame, mask),
                                      restored.shapes if restored else None,
@@ -114,9 +120,10 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                   tracks=tracks)
 
 
-def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config]:
+def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config, bool]:
     """The frame segmented (RGB-D segmentation) and drawn into the level view when its camera
-    is elsewhere, with the config whose sensor model describes the frame that results."""
+    is elsewhere, the config whose sensor model describes the frame that results, and whether
+    it was drawn (rectified)."""
     if config.perception.segmentation == "rgbd":
         obs = replace(obs, segmentation=segment(obs.rgb, obs.depth, obs.camera, config),
                       labels={}, target_label=None, target_pixels_alone=None)
@@ -129,7 +136,7 @@ def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config]:
         # Neither frame is exact any more (resampled, or cut by a segmenter that can miss an
         # edge by a pixel): perception restores it, as it does a real camera's.
         config = replace(config, sensor=effective_sensor(config.sensor, rectified))
-    return obs, config
+    return obs, config, rectified
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:

@@ -8,7 +8,7 @@ pose), and the points are drawn into the level view with a z-buffer, carrying th
 their segment's label.
 
 What the view then lacks: pixels no point lands on. A hole between samples of one surface (the
-two views sample it at different rates) is filled from its neighbours; anything larger (what
+two views sample it at different rates) is looked up in the source image; anything else (what
 the level view would see and the camera does not, and the camera's own dropouts) has no depth
 and takes the label of its neighbour nearest in depth, so depth restoration redraws it from
 that segment's fitted surfaces, as it does a dropout. ``benchmarks/bench_segmentation.py``
@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from staxbt.config import SensorConfig
+from staxbt.perception.pixels import shifted
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
 from staxbt.render.sensor import axial_sigma, depth_metres
@@ -37,6 +38,7 @@ EDGE_STEP = 0.012  # m: a neighbour this much nearer is another surface
 NEAR_PX = 3  # the occupancy's conservative neighbourhood (pixels each way)
 GAP_PX = 2  # a hole this many pixels from a sample is looked up in the source image
 _ROUNDS = 6  # rounds of label spreading into holes (pixels from a measured neighbour)
+_FOUR = ((0, 1), (0, -1), (1, 0), (-1, 0))  # 4-neighbour offsets (rows, columns)
 
 
 def needs_rectifying(camera: Camera, view: Camera) -> bool:
@@ -53,8 +55,6 @@ def effective_sensor(sensor: SensorConfig, resampled: bool = True) -> SensorConf
     slips, which the exact-frame tolerances (tenths of a millimetre) do not."""
     if sensor.model == "ideal":
         sensor = replace(sensor, model="carmine")
-    elif not resampled:
-        return sensor
     if not resampled:
         return sensor
     if sensor.model == "carmine":
@@ -153,18 +153,9 @@ def _without_strays(z: np.ndarray, segmentation: np.ndarray,
     own image only blurs the edge but, drawn as a 3-D point into another view, puts the
     object's label on its neighbour's surface (below a stacked object's bottom, hiding the
     contact it stands on)."""
-    h, w = z.shape
-    stack = []
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            if dr == dc == 0:
-                continue
-            nz = np.full(z.shape, np.nan)
-            nl = np.full(z.shape, -1)
-            dst = (slice(max(-dr, 0), h - max(dr, 0)), slice(max(-dc, 0), w - max(dc, 0)))
-            src = (slice(max(dr, 0), h + min(dr, 0)), slice(max(dc, 0), w + min(dc, 0)))
-            nz[dst], nl[dst] = z[src], segmentation[src]
-            stack.append(np.where(nl == segmentation, nz, np.nan))
+    stack = [np.where(shifted(segmentation, dr, dc, -1) == segmentation,
+                      shifted(z, dr, dc, np.nan), np.nan)
+             for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
     around = np.sort(np.stack(stack), axis=0)  # NaN (no such neighbour) sorts last
     count = np.isfinite(around).sum(axis=0)
     middle = np.take_along_axis(around, np.maximum(count - 1, 0)[None] // 2, axis=0)[0]
@@ -179,18 +170,14 @@ def _borrowed_depth(z: np.ndarray, segmentation: np.ndarray, rounds: int = 2) ->
     the same segment, so their colour and label reach the view too (the target's edge pixels
     are its visibility); a nearest neighbour's depth, one pixel inwards per round. Only a
     place to draw them: the view gets no depth from them."""
-    z = z.copy()
-    h, w = z.shape
     for _ in range(rounds):
         todo = np.isnan(z) & (segmentation > 0)
         if not todo.any():
             break
         got = np.full(z.shape, np.nan)
-        for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-            src = (slice(max(dr, 0), h + min(dr, 0)), slice(max(dc, 0), w + min(dc, 0)))
-            dst = (slice(max(-dr, 0), h - max(dr, 0)), slice(max(-dc, 0), w - max(dc, 0)))
-            near = np.full(z.shape, np.nan)
-            near[dst] = np.where(segmentation[src] == segmentation[dst], z[src], np.nan)
+        for dr, dc in _FOUR:
+            near = np.where(shifted(segmentation, dr, dc, -1) == segmentation,
+                            shifted(z, dr, dc, np.nan), np.nan)
             with np.errstate(invalid="ignore"):
                 got = np.where(np.isnan(got) | (near < got), near, got)
         z = np.where(todo & ~np.isnan(got), got, z)
@@ -252,11 +239,11 @@ def _fill_from_source(depth: np.ndarray, src: np.ndarray, usable: np.ndarray, po
 
 
 def nearest_around(depth: np.ndarray) -> np.ndarray:
-    """Each pixel's depth as near as its nearest 8-neighbour's: what the occupancy reads on a
-    rectified frame. Where the level view's ray meets a surface between two of the camera's
-    samples (a top face seen at a grazing angle spans rows the camera sampled sparsely), a
-    sample from behind shows through; taking it would claim a line of sight past the
-    surface and rule out target poses that are possible."""
+    """Each pixel's depth as near as the nearest within ``NEAR_PX`` pixels: what the
+    occupancy reads on a rectified frame. Where the level view's ray meets a surface between
+    two of the camera's samples (a top face seen at a grazing angle spans rows the camera
+    sampled sparsely), a sample from behind shows through; taking it would claim a line of
+    sight past the surface and rule out target poses that are possible."""
     far = np.where(np.isfinite(depth), depth, np.inf).astype(np.float32)
     size = 2 * NEAR_PX + 1
     near = cv2.erode(far, np.ones((size, size), np.uint8))
@@ -269,27 +256,18 @@ def _spread_labels(labels: np.ndarray, depth: np.ndarray, drawn: np.ndarray) -> 
     seen is not taken for a line of sight past it). Their depth stays unknown, for depth
     restoration to draw from that segment's surfaces, and perception's certain (inner)
     extents rest on measured pixels only."""
-    labels = labels.copy()
-    known = drawn.copy()  # a pixel some point was drawn into keeps that point's label
+    known = drawn  # a pixel some point was drawn into keeps that point's label
     near = np.where(~np.isnan(depth), depth, np.inf)
-    h, w = labels.shape
     for _ in range(_ROUNDS):
         todo = ~known
         if not todo.any():
             break
         best = np.full(labels.shape, np.inf)
         pick, got = labels.copy(), np.zeros(labels.shape, bool)
-        for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-            src_r = slice(max(dr, 0), h + min(dr, 0))
-            dst_r = slice(max(-dr, 0), h - max(dr, 0))
-            src_c = slice(max(dc, 0), w + min(dc, 0))
-            dst_c = slice(max(-dc, 0), w - max(dc, 0))
-            nk = np.zeros(labels.shape, bool)
-            nk[dst_r, dst_c] = known[src_r, src_c]
-            nd = np.full(labels.shape, np.inf)
-            nd[dst_r, dst_c] = near[src_r, src_c]
-            nl = np.zeros_like(labels)
-            nl[dst_r, dst_c] = labels[src_r, src_c]
+        for dr, dc in _FOUR:
+            nk = shifted(known, dr, dc, False)
+            nd = shifted(near, dr, dc, np.inf)
+            nl = shifted(labels, dr, dc, 0)
             better = todo & nk & (nd < best)
             best = np.where(better, nd, best)
             pick = np.where(better, nl, pick)
