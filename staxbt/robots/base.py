@@ -28,7 +28,7 @@ from staxbt.render.renderer import render_state, state_labels, target_visibility
 from staxbt.render.sensor import Sensor
 from staxbt.world.action import Action
 from staxbt.world.first_order import MoveResult
-from staxbt.world.geometry import Prism
+from staxbt.world.geometry import point_distance
 from staxbt.world.objects import FLOOR, ShelfObject
 from staxbt.world.scene import Scene
 from staxbt.world.state import ShelfState
@@ -218,16 +218,4 @@ _PROBE = 0.01  # m into the object from the tool's contact point
 
 def _nearest(objects: Sequence[ShelfObject], point: tuple[float, float, float]) -> ShelfObject:
     """The object whose solid lies nearest ``point`` (0 inside it)."""
-    return min(objects, key=lambda o: _distance(o.prism, point))
-
-
-def _distance(p: Prism, point: tuple[float, float, float]) -> float:
-    x, y, z = point
-    dz = max(p.z0 - z, 0.0, z - p.z1)
-    if p.circle:
-        cx, cy = p.centre
-        dr = max(math.hypot(x - cx, y - cy) - p.radius, 0.0)
-        return math.hypot(dr, dz)
-    dx = max(p.x0 - x, 0.0, x - p.x1)
-    dy = max(p.y0 - y, 0.0, y - p.y1)
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
+    return min(objects, key=lambda o: point_distance(o.prism, *point))

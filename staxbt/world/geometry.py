@@ -64,6 +64,15 @@ def _rect_point_distance(rect: Prism, px: float, py: float) -> float:
     return math.hypot(dx, dy)
 
 
+def point_distance(p: Prism, x: float, y: float, z: float) -> float:
+    """Distance (m) from (x, y, z) to the solid ``p`` (0 inside it)."""
+    dz = max(p.z0 - z, 0.0, z - p.z1)
+    if p.circle:
+        cx, cy = p.centre
+        return math.hypot(max(math.hypot(x - cx, y - cy) - p.radius, 0.0), dz)
+    return math.hypot(_rect_point_distance(p, x, y), dz)
+
+
 def holds_point(p: Prism, x: float, y: float, tol: float = 0.0) -> bool:
     """Whether the footprint of ``p`` (a circle or a rectangle) holds (x, y), ``tol`` wider."""
     if p.circle:
