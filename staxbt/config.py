@@ -327,6 +327,49 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class FetchConfig:
+    """The real Fetch over rosbridge and its suction valve over CAN (issue 14;
+    ``python -m staxbt.fetch check`` says whether a robot offers all of this)."""
+
+    bridge: str = "ws://localhost:9090"  # rosbridge_server's websocket (--bridge)
+    can: str = "socketcan:can0"  # INTERFACE:CHANNEL of the valve's bus (--can)
+    can_bitrate: int = 500_000
+    # The shelf's pose, written by python -m staxbt.fetch calibrate.
+    calibration: str = "fetch_calibration.toml"
+    arm_action: str = "arm_with_torso_controller/follow_joint_trajectory"
+    head_action: str = "head_controller/point_head"
+    joint_states_topic: str = "/joint_states"
+    rgb_topic: str = "/head_camera/rgb/image_raw"
+    depth_topic: str = "/head_camera/depth_registered/image_raw"  # 16UC1, mm, registered
+    camera_info_topic: str = "/head_camera/rgb/camera_info"
+    odom_topic: str = "/odom"
+    cmd_vel_topic: str = "/cmd_vel"
+    robot_state_topic: str = "/robot_state"  # fetch_driver_msgs/RobotState: runstopped
+    odom_frame: str = "odom"
+    base_frame: str = "base_link"
+    # Frames are decimated by this factor before perception (640x480 -> 320x240: the
+    # resolution perception is measured at, and a quarter of its time).
+    image_decimation: int = 2
+    # Where the base stands to look (m in front of the shelf centre, torso down): the head
+    # camera then sees the whole opening from about its design pose (config.CAMERA_POSES).
+    observe_y: float = 1.3
+    observe_torso: float = 0.0  # m; the arm acts with SimConfig.base_torso
+    # The vacuum (kPa below ambient): the cup holds past hold_kpa (reached within
+    # evacuation_s, else "no seal"); below part_kpa nothing is held (Schmalz's H1 / H2).
+    hold_kpa: float = 40.0
+    part_kpa: float = 25.0
+    evacuation_s: float = 2.0
+    release_s: float = 1.0  # s the placement waits for the vacuum to fall below part_kpa
+    valve_timeout: float = 0.5  # s without a valve heartbeat: the valve is silent
+    bridge_timeout: float = 1.0  # s: a closed websocket or a silent action status is lost
+    connect_timeout: float = 5.0
+    runstop_wait: float = 300.0  # s a run-stopped trial waits for the release
+    base_max_speed: float = 0.2  # m/s (cmd_vel)
+    base_max_turn: float = 0.5  # rad/s
+    drive_tolerance: float = 0.005  # m, and drive_tolerance / 0.3 m rad of heading
+
+
+@dataclass(frozen=True)
 class Config:
     """All of staxbt's parameters."""
 
@@ -342,6 +385,7 @@ class Config:
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    fetch: FetchConfig = field(default_factory=FetchConfig)
 
     def horizon(self, n_objects: int) -> int:
         """Simulation horizon H = 2N."""

@@ -5,6 +5,7 @@
     python -m staxbt.run --robot foss --reach             # foss refusing what the arm can't do
     python -m staxbt.run --scene scenes.jsonl --index 4 --record trial.mcap
     python -m staxbt.run --tree trees/stax_ray_mctsss.xml
+    python -m staxbt.run --robot fetch --bridge ws://fetch1:9090 --can socketcan:can0
 
 Prints one line per executed step (action, outcome, visibility, time) and a verdict. Exit
 status: 0 when the target was revealed, 1 when the trial failed, 2 on bad input.
@@ -56,6 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--renderer", choices=RENDERERS,
                         help="sim: what draws the camera frames (default [sim] renderer: the "
                         "project's ray caster; 'sapien' needs a Vulkan device)")
+    parser.add_argument("--bridge", help="fetch: rosbridge's websocket, ws://HOST:PORT "
+                        "(default [fetch] bridge)")
+    parser.add_argument("--can", help="fetch: the valve's CAN bus, INTERFACE:CHANNEL "
+                        "(default [fetch] can: socketcan:can0)")
+    parser.add_argument("--calibration", type=Path, help="fetch: the shelf's pose, from "
+                        "python -m staxbt.fetch calibrate (default [fetch] calibration)")
     parser.add_argument("--reach", action="store_true",
                         help="foss: refuse the actions the Fetch arm cannot reach, as sim does")
     parser.add_argument("--tree", type=Path, default=DEFAULT_TREE,
@@ -84,12 +91,30 @@ def _robot_options(args: argparse.Namespace, config: Config) -> Config:
         if args.robot != "sim":
             raise CliError(f"--renderer is an option of --robot sim, not {args.robot}")
         config = config.with_overrides(sim={"renderer": args.renderer})
+    fetch = {key: str(value) for key, value in (("bridge", args.bridge), ("can", args.can),
+                                                 ("calibration", args.calibration))
+             if value is not None}
+    if fetch and args.robot != "fetch":
+        raise CliError(f"--{next(iter(fetch))} is an option of --robot fetch, not {args.robot}")
+    if args.robot == "fetch":
+        config = _fetch_config(config.with_overrides(fetch=fetch))
     if args.reach:
         if args.robot != "foss":
             raise CliError(f"--reach is an option of --robot foss (sim always has an arm), "
                            f"not {args.robot}")
         config = config.with_overrides(motion={"foss_reach": True})
     return config
+
+
+def _fetch_config(config: Config) -> Config:
+    """A real camera gives no segmentation: the Fetch segments RGB-D, and perception's
+    tolerances are those of its head camera (a Carmine) unless [sensor] names another."""
+    overrides: dict[str, dict] = {}
+    if config.perception.segmentation != "rgbd":
+        overrides["perception"] = {"segmentation": "rgbd"}
+    if config.sensor.model == "ideal":
+        overrides["sensor"] = {"model": "carmine"}
+    return config.with_overrides(**overrides) if overrides else config
 
 
 def _print_step(report: StepReport) -> None:
@@ -107,16 +132,23 @@ def _main(args: argparse.Namespace) -> int:
     scene = _scene(args, config)
     load_trial_tree(args.tree, None)  # a bad tree is refused before anything is printed or run
     robot = make_robot(args.robot, config, scene)
-    horizon = args.max_steps or (config.episode.hardware_horizon if args.robot == "fetch"
-                                 else config.horizon(scene.n_objects))
-    if not args.quiet:
-        print(f"{args.robot}: {scene.n_objects} objects (scene seed {scene.seed}), tree "
-              f"{args.tree}, horizon {horizon}")
-    result = run_tree_trial(robot, config, scene, args.tree, horizon=horizon,
-                            seed=scene.seed or 0, policy=args.policy, record=args.record,
-                            on_step=None if args.quiet else _print_step,
-                            meta={"scene_index": args.index, "objects": args.objects,
-                                  "scene_file": str(args.scene) if args.scene else None})
+    try:
+        horizon = args.max_steps or (config.episode.hardware_horizon if args.robot == "fetch"
+                                     else config.horizon(scene.n_objects))
+        if not args.quiet:
+            facing = (f"the shelf calibrated in {config.fetch.calibration}, over "
+                      f"{config.fetch.bridge} and {config.fetch.can}" if args.robot == "fetch"
+                      else f"{scene.n_objects} objects (scene seed {scene.seed})")
+            print(f"{args.robot}: {facing}, tree {args.tree}, horizon {horizon}", flush=True)
+        result = run_tree_trial(robot, config, scene, args.tree, horizon=horizon,
+                                seed=scene.seed or 0, policy=args.policy, record=args.record,
+                                on_step=None if args.quiet else _print_step,
+                                meta={"scene_index": args.index, "objects": args.objects,
+                                      "scene_file": str(args.scene) if args.scene else None})
+    finally:
+        close = getattr(robot, "close", None)
+        if close is not None:
+            close()
     verdict = "SUCCESS: the target is revealed" if result.success else \
         f"FAILURE: {result.failure}"
     print(f"{verdict} after {result.steps} step(s), {result.ticks} ticks, {result.wall_s:.1f} s"

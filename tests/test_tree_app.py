@@ -147,8 +147,8 @@ def test_run_command_exit_codes(tmp_path, capsys):
     assert code in (0, 1)
     assert run_main(["--robot", "foss", "--scene", str(tmp_path / "nope.jsonl")]) == 2
     assert run_main(["--robot", "foss", "--policy", "nonsense"]) == 2
-    assert run_main(["--robot", "fetch"]) == 2
-    assert "needs the real Fetch" in capsys.readouterr().err
+    assert run_main(["--robot", "fetch", "--calibration", str(tmp_path / "none.toml")]) == 2
+    assert "no calibration file" in capsys.readouterr().err
     assert run_main(["--robot", "foss", "--renderer", "sapien"]) == 2
     assert "--renderer is an option of --robot sim" in capsys.readouterr().err
     assert run_main(["--robot", "sim", "--reach"]) == 2

@@ -31,6 +31,10 @@ class TrialContext:
 
     def __post_init__(self) -> None:
         self.camera = Camera.from_config(self.config.camera)
+        # A robot that plans from the belief (the Fetch: no hidden truth) hears the events.
+        on_event = getattr(self.robot, "on_event", None)
+        if on_event is not None:
+            self.listeners.append(on_event)
 
     def notify(self, event: str, value: Any) -> None:
         """Tell the listeners (a recorder) what a node produced: "belief", "ranked", "motion",

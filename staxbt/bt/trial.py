@@ -19,7 +19,7 @@ from staxbt.bt.loader import LoadedTree, load_tree
 from staxbt.bt.nodes import staxbt_registry
 from staxbt.bt.recorder import Recorder, action_json, outcome_details_json
 from staxbt.config import Config
-from staxbt.robots.base import Robot
+from staxbt.robots.base import Robot, RobotFault
 from staxbt.world.scene import Scene, dumps
 
 DEFAULT_TREE = Path(__file__).resolve().parent.parent.parent / "trees" / "stax_ray.xml"
@@ -54,6 +54,7 @@ class TrialResult:
     wall_s: float
     reports: list[StepReport] = field(default_factory=list)
     interrupted: bool = False
+    fault: str = ""  # why the robot could not go on (RobotFault), if it could not
     tree_status: str = ""
     visibility: float | None = None
     true_visibility: float | None = None
@@ -132,6 +133,8 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
     except KeyboardInterrupt:
         result.interrupted = True
         raise
+    except RobotFault as fault:  # the robot cannot go on: the trial ends, recorded
+        result.fault = str(fault)
     finally:
         result.wall_s = time.perf_counter() - start
         _judge(result, loaded.root.status, robot, threshold, horizon, past_horizon)
@@ -139,7 +142,7 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
             recorder.close({"verdict": "success" if result.success else "failure",
                             "steps": result.steps, "failure": result.failure,
                             "ticks": result.ticks, "wall_s": result.wall_s,
-                            "interrupted": result.interrupted})
+                            "interrupted": result.interrupted, "fault": result.fault})
     return result
 
 
@@ -154,12 +157,14 @@ def _judge(result: TrialResult, status: Status, robot: Robot, threshold: float, 
     if true_visibility is not None:
         result.true_visibility = true_visibility()
     revealed = result.visibility is not None and result.visibility >= threshold
-    result.success = (revealed and not result.interrupted and not past_horizon
-                      and result.steps <= horizon)
+    result.success = (revealed and not result.interrupted and not result.fault
+                      and not past_horizon and result.steps <= horizon)
     if result.success:
         result.failure = ""
     elif result.interrupted:
         result.failure = "interrupted"
+    elif result.fault:
+        result.failure = f"robot fault: {result.fault}"
     elif past_horizon or result.steps > horizon:
         result.failure = f"the tree went on past the horizon of {horizon} steps"
     elif status != Status.SUCCESS and _get("failure", ""):

@@ -14,7 +14,8 @@ class RobotUnavailableError(RuntimeError):
 
 
 def make_robot(name: str, config: Config, scene: Scene) -> Robot:
-    """A robot by name, facing ``scene`` (simulated robots build it; fetch faces the real one)."""
+    """A robot by name, facing ``scene`` (simulated robots build it; fetch faces the real one,
+    connected as ``config.fetch`` says)."""
     if name == "foss":
         from staxbt.robots.foss import FossRobot
 
@@ -31,7 +32,11 @@ def make_robot(name: str, config: Config, scene: Scene) -> Robot:
         except SimError as exc:
             raise RobotUnavailableError(f"robot 'sim': {exc}") from None
     if name == "fetch":
-        raise RobotUnavailableError("robot 'fetch' needs the real Fetch: its ROS bridge and the "
-                               "suction valve's CAN bus, neither of which this machine has; "
-                               "use --robot sim or --robot foss")
+        from staxbt.robots.base import RobotFault
+        from staxbt.robots.fetch.robot import FetchRobot
+
+        try:
+            return FetchRobot(config)
+        except RobotFault as exc:
+            raise RobotUnavailableError(f"robot 'fetch': {exc}") from None
     raise RobotUnavailableError(f"unknown robot {name!r}; choose one of {', '.join(ROBOTS)}")

@@ -38,10 +38,17 @@ if TYPE_CHECKING:  # the arm model loads SAPIEN, which plain foss never needs
 
 # "done": executed as asked; "stopped": a push ended at a contact; "refused": not executed
 # (state unchanged), e.g. a collision on the path; "kinematic_failure": the arm cannot do it;
-# the others are physical outcomes of real execution (the world changed, not as intended).
+# the others are physical outcomes of real execution (the world changed, not as intended);
+# on the Fetch, "aborted" (a tolerance violation), "preempted" and "run_stopped" stop the arm
+# mid-motion.
 KINEMATIC_FAILURE = "kinematic_failure"
 OUTCOME_STATUSES = ("done", "stopped", "refused", KINEMATIC_FAILURE, "suction_lost",
-                    "toppled", "knocked", "off_support")
+                    "toppled", "knocked", "off_support", "aborted", "preempted", "run_stopped")
+
+
+class RobotFault(RuntimeError):  # noqa: N818 - a fault, as robotics calls it
+    """The robot cannot go on (a lost bridge, a silent valve or controller, an invalid joint
+    state): the trial ends with this message, its recording closed, nothing held dropped."""
 
 
 @dataclass(frozen=True)

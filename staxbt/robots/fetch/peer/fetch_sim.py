@@ -1,0 +1,533 @@
+"""The simulated Fetch behind the peer's rosbridge: SAPIEN physics driven by ROS messages.
+
+One thread steps the physics (:class:`~staxbt.robots.sim.world.ShelfWorld`: the shelf, the
+objects, the bluction tool as a kinematic body) in simulated time, ``rate`` times as fast as
+the wall clock, and runs the robot's controllers on it:
+
+- ``arm_with_torso_controller/follow_joint_trajectory`` with the rules of
+  :mod:`~staxbt.robots.fetch.peer.controller` (a new goal preempts the running one and starts
+  from where the joints are: robot_controllers splices it; cancel → PREEMPTED);
+- ``head_controller/point_head`` (pan and tilt move at 1.57 rad/s to aim at the point);
+- ``cmd_vel`` (a unicycle, stopped 0.25 s after the last command) with ``odom``;
+- the run-stop in ``robot_state``;
+- ``/joint_states`` at 100 Hz, ``/tf`` at 50 Hz (``/tf_static`` latched), the head camera as
+  rgb8 / 16UC1 / camera_info at 15 Hz while someone subscribes, drawn by the project's ray
+  caster from the physics' state with the ``carmine`` sensor model;
+- the suction cup: the valve node on CAN decides the vacuum; the cup holds an object while the
+  vacuum is past the part-present level and the cup sits on that object's top face.
+
+Faults (``--fault``) make the robot misbehave the way a real one can; each is documented in
+:data:`FAULTS`. Frames: the peer's odom frame is where base_link starts, station 0 of
+``SimConfig.base_stations`` in the shelf frame.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from staxbt.config import Config
+from staxbt.motion.kinematics import ARM_JOINTS, TORSO_JOINT
+from staxbt.render.camera import Camera
+from staxbt.render.observation import observe_state
+from staxbt.render.sensor import Sensor
+from staxbt.robots.fetch import frames
+from staxbt.robots.fetch.peer.actionlib_server import ActionServer, GoalHandle
+from staxbt.robots.fetch.peer.controller import (
+    ERROR_NAMES,
+    INVALID_JOINTS,
+    PATH_TOLERANCE_VIOLATED,
+    SUCCESSFUL,
+    GoalError,
+    Trajectory,
+    parse_goal,
+    within_goal_tolerance,
+)
+from staxbt.robots.fetch.peer.rosbridge import RosbridgeServer, encode_uint8, ros_time
+from staxbt.robots.reach import stations
+from staxbt.robots.sim.state import reconstruct
+from staxbt.robots.sim.world import ShelfWorld
+from staxbt.world.scene import Scene
+
+FAULTS = {
+    "drop-socket": "the websocket closes mid-way through the first arm motion",
+    "silent-status": "the arm controller's status topic stops once the first goal runs",
+    "invalid-joints": "the first arm goal is aborted with INVALID_JOINTS",
+    "tolerance": "the first arm goal is aborted mid-motion with PATH_TOLERANCE_VIOLATED",
+    "preempt": "the first arm goal is preempted mid-motion",
+    "no-seal": "the valve never reaches the hold pressure",
+    "vacuum-lost": "the pressure rises (the seal leaks) once an object has been held 0.5 s",
+    "can-silent": "the valve stops answering after its first vacuum command",
+    "nan-joints": "/joint_states carries NaN positions once the first arm goal has ended",
+    "runstop": "the run-stop is pressed mid-way through the first arm motion, released 2 s later",
+}
+ARM_CONTROLLER = "arm_with_torso_controller/follow_joint_trajectory"
+HEAD_ACTION = "head_controller/point_head"
+CONTROLLER_JOINTS = (TORSO_JOINT, *ARM_JOINTS)
+HEAD_JOINTS = ("head_pan_joint", "head_tilt_joint")
+HEAD_SPEED = 1.57  # rad/s
+HEAD_SETTLED = 0.005  # rad
+CMD_VEL_TIMEOUT = 0.25  # s (wall clock): the base stops when cmd_vel goes quiet (Fetch's mux)
+MAX_LINEAR, MAX_ANGULAR = 1.0, 1.5  # m/s, rad/s
+# The cup is a bellows cup: under vacuum its lip reaches a face up to BELLOWS_STROKE below the
+# TCP (a 1.5-fold bellows' stroke, about 15 mm), and the tool may press GRIP_TOLERANCE into it.
+# Perception's top heights seen from the head are good to about a centimetre, so a rigid cup
+# that needs the face within millimetres would rarely seal on a real robot either.
+BELLOWS_STROKE = 0.015  # m
+GRIP_TOLERANCE = 0.005  # m
+FAULT_AT = 0.4  # share of the first arm goal's duration where mid-motion faults strike
+RUNSTOP_HOLD = 2.0  # s the run-stop stays pressed
+STAMP_EPOCH = 1_700_000_000.0  # the peer's ROS clock: this plus simulated time
+PERIODS = {"joint_states": 0.01, "tf": 0.02, "odom": 0.02, "robot_state": 0.1,
+           "camera": 1 / 15}  # s of wall-clock time
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """The head camera's intrinsics (a Carmine 1.09 at 640x480, about 58 degrees wide)."""
+
+    width: int = 640
+    height: int = 480
+    fx: float = 554.0
+    fy: float = 554.0
+    cx: float = 320.0
+    cy: float = 240.0
+
+
+@dataclass
+class _ArmGoal:
+    handle: GoalHandle
+    trajectory: Trajectory
+    fault: str | None = None  # the mid-motion fault this goal carries
+
+
+@dataclass
+class _Clock:
+    """Simulated time, and the wall-clock rates of what the robot publishes (a sim running
+    faster than real time publishes no faster than a real robot)."""
+
+    sim: float = 0.0
+    last: dict[str, float] = field(default_factory=dict)
+
+    def due(self, what: str) -> bool:
+        now = time.perf_counter()
+        if now - self.last.get(what, -math.inf) >= PERIODS[what] - 1e-9:
+            self.last[what] = now
+            return True
+        return False
+
+
+class FetchSim:
+    """A simulated Fetch facing ``scene``'s shelf, serving ROS topics through ``server``.
+
+    ``valve`` is the simulated valve node (its ``held`` and ``vacuum`` decide the suction);
+    the sim tells it whether the cup is sealed on a face through :meth:`sealed`.
+    """
+
+    def __init__(self, config: Config, scene: Scene, server: RosbridgeServer, *,
+                 rate: float = 1.0, faults: frozenset[str] = frozenset(),
+                 camera: CameraModel = CameraModel(), log: Callable[[str], None] = print
+                 ) -> None:
+        unknown = sorted(set(faults) - set(FAULTS))
+        if unknown:
+            raise ValueError(f"unknown fault(s) {', '.join(unknown)}; known: "
+                             f"{', '.join(FAULTS)}")
+        self.config, self.server, self.rate, self.faults = config, server, rate, set(faults)
+        self.camera_model, self.log = camera, log
+        self.stations = stations(config)
+        self._arm = self.stations.arms[0]
+        # The odom frame: base_link where the robot starts (station 0), in the shelf frame.
+        self.shelf_odom = self._arm.base_pose.copy()
+        self.base = np.zeros(3)  # x, y, yaw of base_link in odom
+        self.joints = np.concatenate(([self._arm.placement.torso], self.stations.home))
+        self.velocities = np.zeros(len(CONTROLLER_JOINTS))
+        self.head = np.zeros(2)
+        self.head_goal: tuple[GoalHandle, np.ndarray] | None = None
+        self.world = ShelfWorld(config, scene.state, self.stations)
+        self._objects = {o.id: o for o in scene.state.all_objects()}
+        self.state = scene.state
+        self.sensor = Sensor(replace(config.sensor, model="carmine")
+                             if config.sensor.model == "ideal" else config.sensor,
+                             scene.seed or 0)
+        self.valve = None  # set by the peer (the valve node)
+        self.runstopped = False
+        self._runstop_until = 0.0
+        self._arm_goal: _ArmGoal | None = None
+        self._arm_goals = 0
+        self._first_goal_ended = False
+        self._cmd_vel = (np.zeros(2), -math.inf)
+        self._sealed = False
+        self._sealed_logged = False
+        self._lock = threading.Lock()  # callbacks (server threads) vs the physics thread
+        self._clock = _Clock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._seq = 0
+        self._advertise()
+        self.arm_server = ActionServer(server, ARM_CONTROLLER,
+                                       "control_msgs/FollowJointTrajectory",
+                                       self._on_arm_goal, self._on_arm_cancel)
+        self.head_server = ActionServer(server, HEAD_ACTION, "control_msgs/PointHead",
+                                        self._on_head_goal, self._on_head_cancel)
+        server.on_publish("/cmd_vel", "geometry_msgs/Twist", self._on_cmd_vel)
+
+    # --- lifecycle -----------------------------------------------------------------------
+
+    def start(self) -> None:
+        self.world.settle(self.config.sim.settle_time)
+        self.arm_server.start()
+        self.head_server.start()
+        self._publish_static()
+        self._thread = threading.Thread(target=self._run, name="fetch-sim", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        self.arm_server.stop()
+        self.head_server.stop()
+
+    @property
+    def now(self) -> float:
+        """The peer's ROS time (s)."""
+        return STAMP_EPOCH + self._clock.sim
+
+    def sealed(self) -> bool:
+        """The suction cup sits on a top face (the valve node's seal condition)."""
+        return self._sealed
+
+    # --- the physics thread --------------------------------------------------------------
+
+    def _run(self) -> None:
+        dt = self.world.dt
+        wall0 = time.perf_counter()
+        sim0 = self._clock.sim
+        while not self._stop.is_set():
+            behind = sim0 + self.rate * (time.perf_counter() - wall0) - self._clock.sim
+            if behind < dt:
+                time.sleep(min(0.002, (dt - behind) / self.rate))
+                continue
+            with self._lock:
+                self._tick(dt)
+            self._publish()
+
+    def _tick(self, dt: float) -> None:
+        self._clock.sim += dt
+        t = self.now
+        if self.runstopped and self._clock.sim >= self._runstop_until:
+            self.runstopped = False
+            self.log("peer: run-stop released")
+        self._move_arm(t)
+        self._move_head(dt)
+        self._move_base(dt)
+        tool = self._tool_pose()
+        self._update_suction(tool)
+        world_tool = self.world.world_pose(tool)
+        self.world.step(world_tool.p, world_tool.q)
+
+    def _move_arm(self, t: float) -> None:
+        goal = self._arm_goal
+        if goal is None or self.runstopped:
+            self.velocities[:] = 0.0
+            return
+        traj = goal.trajectory
+        progress = (t - traj.start) / max(traj.end - traj.start, 1e-9)
+        if goal.fault is not None and progress >= FAULT_AT:
+            self._strike(goal)
+            return
+        previous = self.joints.copy()
+        self.joints = traj.at(t)
+        self.velocities = (self.joints - previous) / self.world.dt
+        if t >= traj.end:
+            self._arm_goal = None
+            self._first_goal_ended = True
+            self.velocities[:] = 0.0
+            if within_goal_tolerance(self.joints, traj):
+                goal.handle.succeed({"error_code": SUCCESSFUL, "error_string": ""})
+            else:  # pragma: no cover - the simulated joints follow exactly
+                goal.handle.abort({"error_code": -5, "error_string": "goal tolerance"})
+
+    def _strike(self, goal: _ArmGoal) -> None:
+        """A mid-motion fault of the first arm goal."""
+        fault, goal.fault = goal.fault, None
+        self.log(f"peer: fault {fault} at {FAULT_AT:.0%} of the first arm goal")
+        if fault == "drop-socket":
+            self.server.drop_connections()
+            return  # the arm goes on: the robot does not know the bridge's client is gone
+        self._arm_goal = None
+        self._first_goal_ended = True
+        self.velocities[:] = 0.0
+        if fault == "tolerance":
+            goal.handle.abort({"error_code": PATH_TOLERANCE_VIOLATED,
+                               "error_string": "shoulder_lift_joint path tolerance violated"})
+        elif fault == "preempt":
+            goal.handle.preempt({"error_code": SUCCESSFUL, "error_string": "preempted"})
+        elif fault == "runstop":
+            self.runstopped = True
+            self._runstop_until = self._clock.sim + RUNSTOP_HOLD
+            goal.handle.abort({"error_code": PATH_TOLERANCE_VIOLATED,
+                               "error_string": "run-stopped: motors disabled"})
+
+    def _move_head(self, dt: float) -> None:
+        if self.head_goal is None or self.runstopped:
+            return
+        handle, target = self.head_goal
+        step = np.clip(target - self.head, -HEAD_SPEED * dt, HEAD_SPEED * dt)
+        self.head += step
+        if np.all(np.abs(target - self.head) <= HEAD_SETTLED):
+            self.head_goal = None
+            handle.succeed({})
+
+    def _move_base(self, dt: float) -> None:
+        (v, w), stamp = self._cmd_vel
+        if time.perf_counter() - stamp > CMD_VEL_TIMEOUT or self.runstopped:
+            return
+        x, y, yaw = self.base
+        self.base = np.array([x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt,
+                              math.remainder(yaw + w * dt, math.tau)])
+
+    # --- geometry ------------------------------------------------------------------------
+
+    def base_in_shelf(self) -> np.ndarray:
+        return self.shelf_odom @ frames.planar(*self.base)
+
+    def _tool_pose(self) -> np.ndarray:
+        """The TCP in the shelf frame: the arm's forward kinematics at the base's pose, the
+        torso lifting the whole arm along base z."""
+        in_base = np.linalg.inv(self._arm.base_pose) @ self._arm.fk(self.joints[1:])
+        in_base[2, 3] += self.joints[0] - self._arm.placement.torso
+        return self.base_in_shelf() @ in_base
+
+    def camera_in_shelf(self) -> np.ndarray:
+        return self.base_in_shelf() @ frames.camera_in_base(self.joints[0], *self.head)
+
+    def _update_suction(self, tool: np.ndarray) -> None:
+        """Seal, hold and drop as the valve's vacuum and the cup's contact say."""
+        valve = self.valve
+        if valve is None or not (valve.vacuum or self.world.held):
+            self._sealed = False  # no vacuum, no seal to find (and no AABBs to compute)
+            return
+        target = self.world.held or self._face_under(tool[:3, 3])
+        if target is None and not self._sealed_logged:
+            self._sealed_logged = True
+            self.log(f"peer: the cup at {np.round(tool[:3, 3], 4)} is on no top face: "
+                     f"{self._nearest_top(tool[:3, 3])}")
+        self._sealed = target is not None
+        holding = valve.held and self._sealed
+        if holding and self.world.held is None:
+            self.world.attach(target)
+            self.log(f"peer: the cup holds {target}")
+        elif not holding and self.world.held is not None:
+            self.log(f"peer: the cup lets go of {self.world.held}")
+            self.world.release()
+
+    def _nearest_top(self, tcp: np.ndarray) -> str:
+        best = min(self._objects, key=lambda oid: np.linalg.norm(
+            (self.world.bounds(oid)[1] - tcp)[[0, 1]]) + abs(self.world.bounds(oid)[1][2]
+                                                         - tcp[2]))
+        lo, hi = self.world.bounds(best)
+        return (f"nearest {best}, x {lo[0]:.3f}..{hi[0]:.3f} y {lo[1]:.3f}..{hi[1]:.3f} "
+                f"top {hi[2]:.4f}")
+
+    def _face_under(self, tcp: np.ndarray) -> str | None:
+        for oid in self._objects:
+            lo, hi = self.world.bounds(oid)
+            if (lo[0] <= tcp[0] <= hi[0] and lo[1] <= tcp[1] <= hi[1]
+                    and -GRIP_TOLERANCE <= tcp[2] - hi[2] <= BELLOWS_STROKE):
+                return oid
+        return None
+
+    # --- ROS: callbacks (server threads) -------------------------------------------------
+
+    def _on_arm_goal(self, handle: GoalHandle) -> None:
+        with self._lock:
+            self._arm_goals += 1
+            first = self._arm_goals == 1
+            if "invalid-joints" in self.faults and first:
+                self.log("peer: fault invalid-joints on the first arm goal")
+                handle.abort({"error_code": INVALID_JOINTS,
+                              "error_string": "joint names do not match the controller"})
+                self._first_goal_ended = True
+                return
+            if self.runstopped:
+                handle.abort({"error_code": PATH_TOLERANCE_VIOLATED,
+                              "error_string": "run-stopped: motors disabled"})
+                return
+            try:
+                traj = parse_goal(handle.goal, CONTROLLER_JOINTS, self.joints, self.now)
+            except GoalError as exc:
+                self.log(f"peer: arm goal aborted: {ERROR_NAMES[exc.code]}: {exc}")
+                handle.abort({"error_code": exc.code, "error_string": str(exc)})
+                return
+            if self._arm_goal is not None:  # spliced: the new goal starts where the arm is
+                self._arm_goal.handle.preempt({"error_code": SUCCESSFUL,
+                                               "error_string": "replaced by a new goal"})
+            fault = next((f for f in ("tolerance", "preempt", "drop-socket", "runstop")
+                          if f in self.faults), None) if first else None
+            handle.accept()
+            self._arm_goal = _ArmGoal(handle, traj, fault)
+            if first and "silent-status" in self.faults:
+                self.log("peer: fault silent-status: the arm's status topic stops")
+                self.arm_server.silent = True
+
+    def _on_arm_cancel(self, handle: GoalHandle) -> None:
+        with self._lock:
+            if self._arm_goal is not None and self._arm_goal.handle is handle:
+                self._arm_goal = None
+                self.velocities[:] = 0.0
+            handle.preempt({"error_code": SUCCESSFUL, "error_string": "cancelled"})
+
+    def _on_head_goal(self, handle: GoalHandle) -> None:
+        target = handle.goal.get("target") or {}
+        frame = (target.get("header") or {}).get("frame_id", frames.BASE_FRAME)
+        point = target.get("point") or {}
+        with self._lock:
+            try:
+                p = np.array([float(point[k]) for k in "xyz"] + [1.0])
+            except (KeyError, TypeError, ValueError):
+                handle.reject({}, "target.point needs x, y and z")
+                return
+            if frame.lstrip("/") == "odom":
+                p = np.linalg.inv(frames.planar(*self.base)) @ p
+            elif frame.lstrip("/") != frames.BASE_FRAME:
+                handle.reject({}, f"unknown frame {frame!r} (base_link or odom)")
+                return
+            if self.head_goal is not None:
+                self.head_goal[0].preempt({})
+            handle.accept()
+            self.head_goal = (handle, np.array(frames.point_head(p[:3], self.joints[0])))
+
+    def _on_head_cancel(self, handle: GoalHandle) -> None:
+        with self._lock:
+            if self.head_goal is not None and self.head_goal[0] is handle:
+                self.head_goal = None
+            handle.preempt({})
+
+    def _on_cmd_vel(self, msg: dict) -> None:
+        try:
+            v = float(msg["linear"]["x"])
+            w = float(msg["angular"]["z"])
+        except (KeyError, TypeError, ValueError):
+            return  # a malformed Twist moves nothing, as the base driver drops it
+        with self._lock:
+            self._cmd_vel = (np.clip([v, w], [-MAX_LINEAR, -MAX_ANGULAR],
+                                     [MAX_LINEAR, MAX_ANGULAR]), time.perf_counter())
+
+    # --- ROS: publishing -----------------------------------------------------------------
+
+    def _advertise(self) -> None:
+        self.server.advertise("/tf_static", "tf2_msgs/TFMessage", latch=True)  # as ROS does
+        for topic, kind in (("/joint_states", "sensor_msgs/JointState"),
+                            ("/tf", "tf2_msgs/TFMessage"),
+                            ("/odom", "nav_msgs/Odometry"),
+                            ("/robot_state", "fetch_driver_msgs/RobotState"),
+                            ("/head_camera/rgb/image_raw", "sensor_msgs/Image"),
+                            ("/head_camera/depth_registered/image_raw", "sensor_msgs/Image"),
+                            ("/head_camera/rgb/camera_info", "sensor_msgs/CameraInfo")):
+            self.server.advertise(topic, kind)
+
+    def _header(self, frame_id: str = "") -> dict:
+        self._seq += 1
+        return {"seq": self._seq, "stamp": ros_time(self.now), "frame_id": frame_id}
+
+    def _publish(self) -> None:
+        clock = self._clock
+        with self._lock:
+            messages = []
+            if clock.due("joint_states"):
+                messages.append(("/joint_states", self._joint_states()))
+            if clock.due("tf"):
+                messages.append(("/tf", self._tf()))
+            if clock.due("odom"):
+                messages.append(("/odom", self._odom()))
+            if clock.due("robot_state"):
+                messages.append(("/robot_state", {"header": self._header(),
+                                                  "ready": not self.runstopped,
+                                                  "faulted": False,
+                                                  "runstopped": self.runstopped}))
+            camera_due = (self.server.subscribers("/head_camera/depth_registered/image_raw")
+                          and clock.due("camera"))
+            camera = (self.camera_in_shelf(), self._settled_state(), self.now) \
+                if camera_due else None
+        for topic, msg in messages:
+            self.server.publish(topic, msg)
+        if camera is not None:
+            self._publish_camera(*camera)
+
+    def _joint_states(self) -> dict:
+        positions = [float(v) for v in self.joints] + [float(v) for v in self.head]
+        if "nan-joints" in self.faults and self._first_goal_ended:
+            positions[1] = math.nan
+        velocities = [float(v) for v in self.velocities] + [0.0, 0.0]
+        return {"header": self._header(), "name": list(CONTROLLER_JOINTS + HEAD_JOINTS),
+                "position": positions, "velocity": velocities, "effort": []}
+
+    def _tf(self) -> dict:
+        edges = [("odom", frames.BASE_FRAME, frames.planar(*self.base))]
+        edges += frames.head_chain(self.joints[0], *self.head)
+        return {"transforms": [self._stamped(p, c, pose) for p, c, pose in edges]}
+
+    def _stamped(self, parent: str, child: str, pose: np.ndarray) -> dict:
+        return {"header": self._header(parent), "child_frame_id": child,
+                "transform": frames.to_transform(pose)}
+
+    def _publish_static(self) -> None:
+        self.server.publish("/tf_static", {"transforms": [
+            self._stamped(p, c, pose) for p, c, pose in frames.static_chain()]})
+
+    def _odom(self) -> dict:
+        x, y, yaw = self.base
+        (v, w), stamp = self._cmd_vel
+        moving = time.perf_counter() - stamp <= CMD_VEL_TIMEOUT and not self.runstopped
+        q = Rotation.from_euler("z", yaw).as_quat()
+        return {"header": self._header("odom"), "child_frame_id": frames.BASE_FRAME,
+                "pose": {"pose": {"position": {"x": x, "y": y, "z": 0.0},
+                                  "orientation": dict(zip("xyzw", map(float, q), strict=True))},
+                         "covariance": [0.0] * 36},
+                "twist": {"twist": {"linear": {"x": float(v) if moving else 0.0, "y": 0.0,
+                                               "z": 0.0},
+                                    "angular": {"x": 0.0, "y": 0.0,
+                                                "z": float(w) if moving else 0.0}},
+                          "covariance": [0.0] * 36}}
+
+    def _settled_state(self):
+        poses = self.world.poses()
+        bounds = {oid: self.world.bounds(oid) for oid in poses}
+        self.state = reconstruct(self.state, self._objects, poses, bounds)
+        return self.state
+
+    def _publish_camera(self, pose: np.ndarray, state, now: float) -> None:
+        """One matched rgb8 / 16UC1 (mm) / camera_info set, drawn off the physics lock."""
+        m = self.camera_model
+        camera = Camera(m.width, m.height, m.fx, m.fy, m.cx, m.cy, tuple(pose[:3, 3]),
+                        tuple(map(tuple, pose[:3, :3])))
+        frame = self.sensor.apply(observe_state(state, camera))
+        depth_mm = np.asarray(frame.depth, dtype="<u2")  # the sensor model gives 16UC1 mm
+        header = {"seq": 0, "stamp": ros_time(now), "frame_id": frames.CAMERA_FRAME}
+        self.server.publish("/head_camera/rgb/image_raw", {
+            "header": header, "height": m.height, "width": m.width, "encoding": "rgb8",
+            "is_bigendian": 0, "step": 3 * m.width,
+            "data": encode_uint8(np.ascontiguousarray(frame.rgb, dtype=np.uint8).tobytes())})
+        self.server.publish("/head_camera/depth_registered/image_raw", {
+            "header": header, "height": m.height, "width": m.width, "encoding": "16UC1",
+            "is_bigendian": 0, "step": 2 * m.width, "data": encode_uint8(depth_mm.tobytes())})
+        self.server.publish("/head_camera/rgb/camera_info", camera_info(m, header))
+
+
+def camera_info(m: CameraModel, header: dict) -> dict:
+    """A ``sensor_msgs/CameraInfo`` for a pinhole camera without distortion."""
+    return {"header": header, "height": m.height, "width": m.width,
+            "distortion_model": "plumb_bob", "D": [0.0] * 5,
+            "K": [m.fx, 0.0, m.cx, 0.0, m.fy, m.cy, 0.0, 0.0, 1.0],
+            "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            "P": [m.fx, 0.0, m.cx, 0.0, 0.0, m.fy, m.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+            "binning_x": 0, "binning_y": 0,
+            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}}
+

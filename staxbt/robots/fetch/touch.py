@@ -1,0 +1,83 @@
+"""Calibration by touching known points with the tool (``python -m staxbt.fetch calibrate``).
+
+For each of :data:`~staxbt.robots.fetch.calibration.TOUCH_POINTS` the operator brings the
+suction cup's face onto the marked point (jogging the arm, or moving it by hand with the
+controllers relaxed) and confirms; staxbt reads the torso and arm joints from
+``/joint_states`` and the base's pose from ``odom``, places the cup by the arm's forward
+kinematics in ``odom``, and fits the shelf frame to the points
+(:func:`~staxbt.robots.fetch.calibration.fit`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from staxbt.config import Config
+from staxbt.motion.kinematics import ARM_JOINTS, TORSO_JOINT, BasePlacement, FetchArm
+from staxbt.robots.fetch import frames
+from staxbt.robots.fetch.bridge import Bridge, BridgeError
+from staxbt.robots.fetch.calibration import (
+    MAX_RESIDUAL_MM,
+    TOUCH_POINTS,
+    Calibration,
+    CalibrationError,
+    fit,
+)
+
+# Called with the point's index and its shelf-frame position; returns once it is touched.
+Prompt = Callable[[int, Sequence[float]], None]
+
+
+def tcp_in_base(arm: FetchArm, torso: float, q: np.ndarray) -> np.ndarray:
+    """The cup's pose in base_link for torso height ``torso`` and arm joints ``q``: the
+    torso lifts the whole arm along base z."""
+    in_base = np.linalg.inv(arm.base_pose) @ arm.fk(q)
+    in_base[2, 3] += torso - arm.placement.torso
+    return in_base
+
+
+def read_joints(msg: dict | None) -> tuple[float, np.ndarray]:
+    """Torso and arm joints of a JointState by name (CalibrationError when not usable)."""
+    if msg is None:
+        raise CalibrationError("no /joint_states from the robot")
+    by_name = dict(zip(msg.get("name") or [], msg.get("position") or [], strict=False))
+    values = []
+    for joint in (TORSO_JOINT, *ARM_JOINTS):
+        v = by_name.get(joint)
+        if not isinstance(v, int | float) or not math.isfinite(v):
+            raise CalibrationError(f"joint state: {joint} is {v!r}")
+        values.append(float(v))
+    return values[0], np.array(values[1:])
+
+
+def calibrate(config: Config, prompt: Prompt,
+              points: Sequence[Sequence[float]] = TOUCH_POINTS) -> Calibration:
+    """Touch ``points`` one by one (``prompt`` returns once the cup is on point k) and fit."""
+    fc = config.fetch
+    arm = FetchArm(config, BasePlacement.station(config.sim))
+    touched = []
+    with Bridge(fc.bridge, connect_timeout=fc.connect_timeout,
+                lost_after=fc.bridge_timeout) as bridge:
+        try:
+            bridge.connect()
+        except BridgeError as exc:
+            raise CalibrationError(str(exc)) from None
+        joints = bridge.latest(fc.joint_states_topic, "sensor_msgs/JointState")
+        odom = bridge.latest(fc.odom_topic, "nav_msgs/Odometry")
+        for k, point in enumerate(points):
+            prompt(k, point)
+            bridge.check()
+            torso, q = read_joints(joints.get(timeout=fc.connect_timeout, newer=True))
+            base_msg = odom.get(timeout=fc.connect_timeout, newer=True)
+            if base_msg is None:
+                raise CalibrationError(f"no {fc.odom_topic} from the robot")
+            base = frames.from_transform(base_msg["pose"]["pose"])
+            touched.append((base @ tcp_in_base(arm, torso, q))[:3, 3])
+    odom_shelf, residual = fit(points, touched)
+    if residual > MAX_RESIDUAL_MM:
+        raise CalibrationError(f"the touched points fit the shelf only to {residual:.1f} mm "
+                               f"(at most {MAX_RESIDUAL_MM:g}): touch them again")
+    return Calibration(odom_shelf, fc.odom_frame, "touch", residual)
