@@ -366,7 +366,7 @@ class FetchConfig:
     runstop_wait: float = 300.0  # s a run-stopped trial waits for the release
     base_max_speed: float = 0.2  # m/s (cmd_vel)
     base_max_turn: float = 0.5  # rad/s
-    drive_tolerance: float = 0.005  # m, and drive_tolerance / 0.3 m rad of heading
+    drive_tolerance: float = 0.001  # m, and drive_tolerance / 0.3 m rad of heading
 
 
 @dataclass(frozen=True)
@@ -587,9 +587,32 @@ def validate(config: Config, source: str = "config") -> None:
     _validate_sensor(config, fail)
     _validate_camera_sees_shelf(config, fail)
     _validate_target_fits(config, fail)
+    _validate_fetch(config, fail)
 
 
 Fail = typing.Callable[..., typing.NoReturn]
+
+
+def _validate_fetch(config: Config, fail: Fail) -> None:
+    """The Fetch's connection and valve settings (names are checked when connecting)."""
+    f = config.fetch
+    if not f.bridge.startswith(("ws://", "wss://")):
+        fail("[fetch] bridge", f"must be a websocket URL ws://HOST:PORT, got {f.bridge!r}")
+    if ":" not in f.can:
+        fail("[fetch] can", f"must be INTERFACE:CHANNEL (e.g. socketcan:can0), got {f.can!r}")
+    for name in ("evacuation_s", "release_s", "valve_timeout", "bridge_timeout",
+                 "connect_timeout", "runstop_wait", "base_max_speed", "base_max_turn",
+                 "drive_tolerance", "can_bitrate"):
+        if not getattr(f, name) > 0:
+            fail(f"[fetch] {name}", f"must be positive, got {getattr(f, name)}")
+    if not 0 < f.part_kpa <= f.hold_kpa < 80:
+        fail("[fetch] hold_kpa/part_kpa", f"need 0 < part_kpa <= hold_kpa < 80 kPa, got "
+             f"{f.part_kpa} and {f.hold_kpa}")
+    if not 1 <= f.image_decimation <= 8:
+        fail("[fetch] image_decimation", f"must lie in 1..8, got {f.image_decimation}")
+    if not 0 <= f.observe_torso <= 0.386:
+        fail("[fetch] observe_torso", f"must lie in the torso's range 0..0.386 m, got "
+             f"{f.observe_torso}")
 
 
 def _validate_limits(config: Config, fail: Fail) -> None:

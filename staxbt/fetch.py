@@ -50,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the valve's socketcand port (default: any free one)")
     peer.add_argument("--fault", action="append", default=[],
                       help="inject a fault (repeatable); --fault help lists them")
+    peer.add_argument("--missing", action="append", default=[], metavar="TOPIC",
+                      help="leave a topic out (repeatable): a robot whose driver is down")
     peer.add_argument("--rate", type=float, default=1.0,
                       help="simulated seconds per wall-clock second (default 1: real time)")
     peer.add_argument("--objects", type=int, default=10, help="objects of a generated shelf")
@@ -104,7 +106,7 @@ def _peer(args: argparse.Namespace) -> int:
         scene = generate_scene(n, scene_seed(n, args.seed, 0), config, visibility_for(config))
     calibration = args.calibration_out or Path("peer_calibration.toml")
     peer = Peer(config, scene, port=args.port, can_port=args.can_port, rate=args.rate,
-                faults=frozenset(args.fault))
+                faults=frozenset(args.fault), missing=frozenset(args.missing))
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -31,9 +31,10 @@ from scipy.spatial.transform import Rotation
 
 from staxbt.robots.fetch.frames import pose
 
-# Marked points on the shelf floor (shelf frame, m): two near the front corners, one at the
-# back left: far apart, so that the fit's rotation is well conditioned.
-TOUCH_POINTS = ((-0.30, 0.15, 0.0), (0.30, 0.15, 0.0), (-0.30, -0.10, 0.0), (0.30, -0.10, 0.0))
+# Marked points on the shelf floor (shelf frame, m): 0.5-0.6 m apart across the floor and
+# 0.15 m deep, so that the fit's rotation is well conditioned; all four within the arm's reach
+# from the middle station with the tool level.
+TOUCH_POINTS = ((-0.30, 0.15, 0.0), (0.30, 0.15, 0.0), (-0.25, 0.0, 0.0), (0.25, 0.0, 0.0))
 MAX_RESIDUAL_MM = 5.0  # a fit worse than this means a point was touched wrongly
 
 

@@ -126,7 +126,7 @@ def _check_tf(config: Config, bridge: Bridge, listen: float,
     fc = config.fetch
     buffer = TfBuffer()
     bridge.subscribe("/tf", "tf2_msgs/TFMessage", buffer.on_message)
-    bridge.subscribe("/tf_static", "tf2_msgs/TFMessage", buffer.on_message)
+    bridge.subscribe("/tf_static", "tf2_msgs/TFMessage", buffer.on_static)
     info = bridge.latest(fc.camera_info_topic, "sensor_msgs/CameraInfo").get(timeout=listen)
     camera = ((info or {}).get("header") or {}).get("frame_id") or "head_camera_rgb_optical_frame"
     time.sleep(listen / 2)

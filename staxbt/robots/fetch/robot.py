@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from staxbt.config import Config, ConfigError
-from staxbt.motion.kinematics import ARM_JOINTS, TORSO_JOINT, BasePlacement
-from staxbt.motion.planner import KinematicFailure, reset_plan
+from staxbt.motion.kinematics import ARM_JOINTS, TORSO_JOINT, BasePlacement, FetchArm
+from staxbt.motion.planner import KinematicFailure, plan, reset_plan
 from staxbt.motion.timing import time_joint_move
 from staxbt.perception.belief import Belief
 from staxbt.render.observation import Observation
@@ -64,12 +64,15 @@ from staxbt.world.objects import ShelfObject
 # actionlib_msgs/GoalStatus
 PREEMPTED, SUCCEEDED, ABORTED, REJECTED = 2, 3, 4, 5
 TICK = 0.25  # s of waiting per step() call: the tree keeps ticking while the robot moves
-POLL = 0.05  # s between checks of the drive's odometry
+POLL = 0.02  # s between checks of the drive's odometry (and of the valve while waiting)
 TORSO_LIMITS = (0.1, 0.5, 2.5)  # m/s, m/s^2, m/s^3 (fetch joint_limits.yaml; jerk: 5 x acc)
 GOAL_SLACK = 5.0  # s past a goal's duration before it counts as hung (Fetch: + 0.6 s)
 HEAD_TIMEOUT = 10.0
 SNAPSHOT_TIMEOUT = 5.0
 SHELF_CENTRE = (0.0, 0.0, 0.15)  # m, shelf frame: where the head looks
+# m (and REPLAN_OFFSET / 0.3 m rad): a base this far off its station gets its plan made again
+# where it stands; nearer, the tool is off by at most a few millimetres and the plan stands.
+REPLAN_OFFSET = 0.005
 
 Steps = Generator[None, None, Outcome]
 
@@ -99,6 +102,7 @@ class FetchRobot:
         self._run: _Run | None = None
         self._lost_vacuum: float | None = None
         self._holding: str | None = None
+        self._arm_cache: tuple[tuple, FetchArm] | None = None
         self.bridge = Bridge(self.fc.bridge, connect_timeout=self.fc.connect_timeout,
                              lost_after=self.fc.bridge_timeout)
         self.valve: Valve | None = None
@@ -119,7 +123,7 @@ class FetchRobot:
                              "`python -m staxbt.fetch check`)") from None
         self.tf = TfBuffer()
         self.bridge.subscribe("/tf", "tf2_msgs/TFMessage", self.tf.on_message)
-        self.bridge.subscribe("/tf_static", "tf2_msgs/TFMessage", self.tf.on_message)
+        self.bridge.subscribe("/tf_static", "tf2_msgs/TFMessage", self.tf.on_static)
         self._joints = self.bridge.latest(fc.joint_states_topic, "sensor_msgs/JointState")
         self._odom = self.bridge.latest(fc.odom_topic, "nav_msgs/Odometry")
         self._robot_state = self.bridge.latest(fc.robot_state_topic,
@@ -236,6 +240,12 @@ class FetchRobot:
             raise RobotFault(f"lost the ROS bridge: {reason}")
         if self.valve is not None and (silent := self.valve.silent()) is not None:
             raise RobotFault(f"the suction valve is silent on {self.fc.can}: {silent}")
+        for client in (getattr(self, "arm", None), getattr(self, "head", None)):
+            # actionlib servers publish their status at 5 Hz or more, goal or not.
+            if client is not None and client.status_age() > self.fc.bridge_timeout:
+                what = "arm" if client is self.arm else "head"
+                raise RobotFault(f"the {what} controller is silent: no status on "
+                                 f"{client.ns}/status for {client.status_age():.1f} s")
 
     def _watch(self) -> None:
         """Polled while a goal runs (from Goal.wait): the same checks, plus the joints."""
@@ -262,7 +272,8 @@ class FetchRobot:
         for joint in (TORSO_JOINT, *ARM_JOINTS):
             v = by_name.get(joint)
             if v is None or not isinstance(v, int | float) or not math.isfinite(v):
-                why = "missing" if joint not in by_name else f"{v!r}"
+                why = ("missing" if joint not in by_name else
+                       "null (NaN on the wire)" if v is None else f"{v!r}")
                 raise RobotFault(f"invalid joint state: {joint} is {why} in "
                                  f"{self.fc.joint_states_topic}")
             values.append(float(v))
@@ -285,6 +296,16 @@ class FetchRobot:
         base = np.linalg.inv(self.calibration.odom_shelf) @ self._base_in_odom()
         xs = [p.x for p in self.stations.placements]
         return int(np.argmin([abs(x - base[0, 3]) for x in xs]))
+
+    def _arm_here(self, station: BasePlacement) -> FetchArm:
+        """The arm's model with its base where odometry says it stands (shelf frame)."""
+        base = np.linalg.inv(self.calibration.odom_shelf) @ self._base_in_odom()
+        key = (round(base[0, 3], 4), round(base[1, 3], 4), round(frames.yaw_of(base), 4),
+               station.torso)
+        if self._arm_cache is None or self._arm_cache[0] != key:
+            placement = BasePlacement(key[0], key[1], key[2], station.torso)
+            self._arm_cache = (key, FetchArm(self.config, placement))
+        return self._arm_cache[1]
 
     def _estimate(self, object_id: str) -> ShelfObject | None:
         """The belief's outer prism of an object, as the planner's object."""
@@ -330,14 +351,19 @@ class FetchRobot:
         self.station = planned.station
         yield from self._torso_to(placement.torso)
         self.q, self.torso = self._read_joints()
-        if np.max(np.abs(self.q - planned.plan.joints.q[0])) > 0.02:
-            # The arm moved since planning (a nudge, a drift): plan again from where it is.
-            again = plan_action(action, self._estimate(action.object_id), self.config,
-                                self.station, self.q)
+        motion = planned.plan
+        here = self._arm_here(placement)
+        offset = np.linalg.inv(self.stations.arms[planned.station].base_pose) @ here.base_pose
+        moved = np.max(np.abs(self.q - motion.joints.q[0]))
+        if (np.linalg.norm(offset[:2, 3]) > REPLAN_OFFSET or abs(frames.yaw_of(offset))
+                > REPLAN_OFFSET / 0.3 or moved > 0.02):
+            # The base stands off its station (odometry drift, a nudge) or the arm moved since
+            # planning: plan again where the base is and from the joints read now.
+            again = plan(action, self._estimate(action.object_id), here, self.config, self.q)
             if isinstance(again, KinematicFailure):
                 return self._record(action, Outcome.of_failure(again))
-            planned = again
-        parts = pieces(planned.plan, placement.torso)
+            motion = again
+        parts = pieces(motion, placement.torso)
         started = time.perf_counter()
         for k, piece in enumerate(parts):
             if action.is_suction and k == 1:
@@ -354,7 +380,7 @@ class FetchRobot:
 
     def _go_home(self, why: str) -> Steps:
         self.q, self.torso = self._read_joints()
-        arm = self.stations.arms[self.station]
+        arm = self._arm_here(self.stations.placements[self.station])
         home = reset_plan(self.q, arm, self.config)
         parts = pieces(home, self.stations.placements[self.station].torso)
         for piece in parts:
@@ -366,8 +392,7 @@ class FetchRobot:
     def _recover(self, outcome: Outcome) -> Generator[None, None, Outcome]:
         """After a goal stopped mid-way: wait out a run-stop, then take the arm home from
         where it is (planned from the joints read now), unless it holds an object."""
-        if outcome.status == "run_stopped":
-            yield from self._wait_runstop()
+        yield from self._wait_runstop()
         if outcome.kinematic:
             return outcome  # the tree's recovery resets the arm
         if self._holding is not None and self.valve is not None and self.valve.holding:
@@ -429,6 +454,8 @@ class FetchRobot:
         if result.status == SUCCEEDED and code == 0:
             return None
         what = describe_error(result.result or {})
+        # A run-stop aborts the goal; robot_state may tell of it a moment after the result.
+        self._robot_state.get(timeout=3 * self.fc.bridge_timeout, newer=True)
         if self._runstopped():
             return Outcome("run_stopped", f"run-stopped in {piece.name}: {what}")
         if result.status == PREEMPTED:
@@ -470,10 +497,12 @@ class FetchRobot:
     def _vacuum_off(self, action: Action) -> Generator[None, None, None]:
         """The placement: the only step that lets go of a held object."""
         assert self.valve is not None
+        self.log(f"fetch: vacuum off: placing {action.object_id}")
         self._valve_off()
         deadline = time.monotonic() + self.fc.release_s
         while self.valve.holding and time.monotonic() < deadline:
             self._check()
+            time.sleep(POLL)
             yield
         self._holding = None
         if self.valve.holding:
@@ -494,8 +523,11 @@ class FetchRobot:
             return
         deadline = time.monotonic() + self.fc.release_s
         while self.valve.holding and time.monotonic() < deadline:
+            time.sleep(POLL)
             yield
         if not self.valve.holding:
+            self.log(f"fetch: vacuum off: the cup holds nothing ({self.valve.pressure_kpa:.1f} "
+                     "kPa)")
             self._valve_off()
             self._holding = None
 
@@ -530,9 +562,10 @@ class FetchRobot:
                     error = math.remainder(bearing + (math.pi if back else 0.0) - yaw, math.tau)
                     if phase == "aim" and abs(error) < turn_tol:
                         break
+                    # Proportional, so that it settles without overshooting its tolerance.
                     v = 0.0 if phase == "aim" else (-1 if back else 1) * min(
-                        self.fc.base_max_speed, 1.5 * dist + 0.02)
-                w = float(np.clip(2.0 * error, -self.fc.base_max_turn, self.fc.base_max_turn))
+                        self.fc.base_max_speed, 1.5 * dist + 0.2 * tol)
+                w = float(np.clip(1.5 * error, -self.fc.base_max_turn, self.fc.base_max_turn))
                 self._cmd_vel({"linear": {"x": v, "y": 0.0, "z": 0.0},
                                "angular": {"x": 0.0, "y": 0.0, "z": w}})
                 time.sleep(POLL)
@@ -579,11 +612,19 @@ class FetchRobot:
         except BridgeError as exc:
             self._check()
             raise RobotFault(f"no camera frame: {exc}") from None
-        frame_id = (msgs[fc.depth_topic].get("header") or {}).get("frame_id", "")
-        try:
-            odom_camera = self.tf.lookup(fc.odom_frame, frame_id)
-        except TfError as exc:
-            raise RobotFault(f"the camera's pose: {exc}") from None
+        header = msgs[fc.depth_topic].get("header") or {}
+        stamp = header.get("stamp") or {}
+        taken = float(stamp.get("secs", 0)) + 1e-9 * float(stamp.get("nsecs", 0))
+        deadline = time.monotonic() + SNAPSHOT_TIMEOUT
+        while True:  # the camera's pose at the image's time: tf from then or later
+            try:
+                odom_camera = self.tf.lookup(fc.odom_frame, header.get("frame_id", ""), taken)
+                break
+            except TfError as exc:
+                if time.monotonic() > deadline:
+                    raise RobotFault(f"the camera's pose: {exc}") from None
+                self._check()
+                time.sleep(0.01)
         shelf_camera = np.linalg.inv(self.calibration.odom_shelf) @ odom_camera
         try:
             return observation(msgs[fc.rgb_topic], msgs[fc.depth_topic],

@@ -80,6 +80,7 @@ MAX_LINEAR, MAX_ANGULAR = 1.0, 1.5  # m/s, rad/s
 # Perception's top heights seen from the head are good to about a centimetre, so a rigid cup
 # that needs the face within millimetres would rarely seal on a real robot either.
 BELLOWS_STROKE = 0.015  # m
+PLACED_GAP = 0.01  # m: an object let go of this close above its support was placed
 GRIP_TOLERANCE = 0.005  # m
 FAULT_AT = 0.4  # share of the first arm goal's duration where mid-motion faults strike
 RUNSTOP_HOLD = 2.0  # s the run-stop stays pressed
@@ -132,13 +133,14 @@ class FetchSim:
 
     def __init__(self, config: Config, scene: Scene, server: RosbridgeServer, *,
                  rate: float = 1.0, faults: frozenset[str] = frozenset(),
-                 camera: CameraModel = CameraModel(), log: Callable[[str], None] = print
-                 ) -> None:
+                 missing: frozenset[str] = frozenset(), camera: CameraModel = CameraModel(),
+                 log: Callable[[str], None] = print) -> None:
         unknown = sorted(set(faults) - set(FAULTS))
         if unknown:
             raise ValueError(f"unknown fault(s) {', '.join(unknown)}; known: "
                              f"{', '.join(FAULTS)}")
         self.config, self.server, self.rate, self.faults = config, server, rate, set(faults)
+        self.missing = frozenset("/" + t.lstrip("/") for t in missing)  # topics never offered
         self.camera_model, self.log = camera, log
         self.stations = stations(config)
         self._arm = self.stations.arms[0]
@@ -152,9 +154,13 @@ class FetchSim:
         self.world = ShelfWorld(config, scene.state, self.stations)
         self._objects = {o.id: o for o in scene.state.all_objects()}
         self.state = scene.state
-        self.sensor = Sensor(replace(config.sensor, model="carmine")
-                             if config.sensor.model == "ideal" else config.sensor,
-                             scene.seed or 0)
+        # The camera's noise: one seeded draw per look (a subscription to the depth image),
+        # so a trial's frames do not depend on how many 15 Hz frames went by unwatched.
+        self._sensor_config = (replace(config.sensor, model="carmine")
+                               if config.sensor.model == "ideal" else config.sensor)
+        self._seed = scene.seed or 0
+        self._looks = 0
+        self._watched = False
         self.valve = None  # set by the peer (the valve node)
         self.runstopped = False
         self._runstop_until = 0.0
@@ -164,6 +170,7 @@ class FetchSim:
         self._cmd_vel = (np.zeros(2), -math.inf)
         self._sealed = False
         self._sealed_logged = False
+        self._nan_logged = False
         self._lock = threading.Lock()  # callbacks (server threads) vs the physics thread
         self._clock = _Clock()
         self._stop = threading.Event()
@@ -193,6 +200,11 @@ class FetchSim:
             self._thread.join(timeout=5)
         self.arm_server.stop()
         self.head_server.stop()
+
+    def _next_step(self) -> float:
+        """The ROS time of the next physics step: goals start on the step grid, so that the
+        arm's samples do not depend on when, between two steps, a goal arrived."""
+        return STAMP_EPOCH + self._clock.sim + self.world.dt
 
     @property
     def now(self) -> float:
@@ -325,13 +337,34 @@ class FetchSim:
             self.world.attach(target)
             self.log(f"peer: the cup holds {target}")
         elif not holding and self.world.held is not None:
-            self.log(f"peer: the cup lets go of {self.world.held}")
+            why = "the vacuum was switched off" if not valve.vacuum else \
+                "the seal failed with the vacuum on"
+            self.log(f"peer: the cup lets go of {self.world.held}: {why}, "
+                     f"{self._resting(self.world.held)}")
             self.world.release()
 
+    def _resting(self, oid: str) -> str:
+        """Whether an object let go of was placed (its bottom on the floor or on a top
+        beneath it) or dropped (how far above)."""
+        lo, hi = self.world.bounds(oid)
+        below = [0.0]
+        for other in self._objects:
+            if other == oid:
+                continue
+            olo, ohi = self.world.bounds(other)
+            overlaps = olo[0] < hi[0] and lo[0] < ohi[0] and olo[1] < hi[1] and lo[1] < ohi[1]
+            if overlaps and ohi[2] <= lo[2] + 0.01:
+                below.append(float(ohi[2]))
+        gap = lo[2] - max(below)
+        return "placed" if gap <= PLACED_GAP else f"dropped {100 * gap:.1f} cm above its support"
+
     def _nearest_top(self, tcp: np.ndarray) -> str:
-        best = min(self._objects, key=lambda oid: np.linalg.norm(
-            (self.world.bounds(oid)[1] - tcp)[[0, 1]]) + abs(self.world.bounds(oid)[1][2]
-                                                         - tcp[2]))
+        def distance(oid: str) -> float:
+            lo, hi = self.world.bounds(oid)
+            outside = np.maximum(np.maximum(lo[:2] - tcp[:2], tcp[:2] - hi[:2]), 0.0)
+            return float(np.linalg.norm(outside)) + abs(hi[2] - tcp[2])
+
+        best = min(self._objects, key=distance)
         lo, hi = self.world.bounds(best)
         return (f"nearest {best}, x {lo[0]:.3f}..{hi[0]:.3f} y {lo[1]:.3f}..{hi[1]:.3f} "
                 f"top {hi[2]:.4f}")
@@ -348,23 +381,23 @@ class FetchSim:
 
     def _on_arm_goal(self, handle: GoalHandle) -> None:
         with self._lock:
-            self._arm_goals += 1
-            first = self._arm_goals == 1
+            try:
+                traj = parse_goal(handle.goal, CONTROLLER_JOINTS, self.joints, self._next_step())
+            except GoalError as exc:
+                self.log(f"peer: arm goal aborted: {ERROR_NAMES[exc.code]}: {exc}")
+                _abort(handle, exc.code, str(exc))
+                return
+            # The faults strike the first goal that moves the arm (not the torso alone).
+            moves_arm = bool(np.max(np.abs(traj.positions[:, 1:] - self.joints[1:])) > 1e-3)
+            first = moves_arm and self._arm_goals == 0
+            self._arm_goals += moves_arm
             if "invalid-joints" in self.faults and first:
                 self.log("peer: fault invalid-joints on the first arm goal")
-                handle.abort({"error_code": INVALID_JOINTS,
-                              "error_string": "joint names do not match the controller"})
+                _abort(handle, INVALID_JOINTS, "joint names do not match the controller")
                 self._first_goal_ended = True
                 return
             if self.runstopped:
-                handle.abort({"error_code": PATH_TOLERANCE_VIOLATED,
-                              "error_string": "run-stopped: motors disabled"})
-                return
-            try:
-                traj = parse_goal(handle.goal, CONTROLLER_JOINTS, self.joints, self.now)
-            except GoalError as exc:
-                self.log(f"peer: arm goal aborted: {ERROR_NAMES[exc.code]}: {exc}")
-                handle.abort({"error_code": exc.code, "error_string": str(exc)})
+                _abort(handle, PATH_TOLERANCE_VIOLATED, "run-stopped: motors disabled")
                 return
             if self._arm_goal is not None:  # spliced: the new goal starts where the arm is
                 self._arm_goal.handle.preempt({"error_code": SUCCESSFUL,
@@ -423,7 +456,8 @@ class FetchSim:
     # --- ROS: publishing -----------------------------------------------------------------
 
     def _advertise(self) -> None:
-        self.server.advertise("/tf_static", "tf2_msgs/TFMessage", latch=True)  # as ROS does
+        if "/tf_static" not in self.missing:
+            self.server.advertise("/tf_static", "tf2_msgs/TFMessage", latch=True)  # as ROS
         for topic, kind in (("/joint_states", "sensor_msgs/JointState"),
                             ("/tf", "tf2_msgs/TFMessage"),
                             ("/odom", "nav_msgs/Odometry"),
@@ -431,7 +465,12 @@ class FetchSim:
                             ("/head_camera/rgb/image_raw", "sensor_msgs/Image"),
                             ("/head_camera/depth_registered/image_raw", "sensor_msgs/Image"),
                             ("/head_camera/rgb/camera_info", "sensor_msgs/CameraInfo")):
-            self.server.advertise(topic, kind)
+            if topic not in self.missing:
+                self.server.advertise(topic, kind)
+
+    def _send(self, topic: str, msg: dict) -> None:
+        if topic not in self.missing:
+            self.server.publish(topic, msg)
 
     def _header(self, frame_id: str = "") -> dict:
         self._seq += 1
@@ -452,18 +491,24 @@ class FetchSim:
                                                   "ready": not self.runstopped,
                                                   "faulted": False,
                                                   "runstopped": self.runstopped}))
-            camera_due = (self.server.subscribers("/head_camera/depth_registered/image_raw")
-                          and clock.due("camera"))
+            watched = self.server.subscribers("/head_camera/depth_registered/image_raw") > 0
+            if watched and not self._watched:
+                self._looks += 1
+            self._watched = watched
+            camera_due = watched and clock.due("camera")
             camera = (self.camera_in_shelf(), self._settled_state(), self.now) \
                 if camera_due else None
         for topic, msg in messages:
-            self.server.publish(topic, msg)
+            self._send(topic, msg)
         if camera is not None:
             self._publish_camera(*camera)
 
     def _joint_states(self) -> dict:
         positions = [float(v) for v in self.joints] + [float(v) for v in self.head]
         if "nan-joints" in self.faults and self._first_goal_ended:
+            if not self._nan_logged:
+                self._nan_logged = True
+                self.log("peer: fault nan-joints: /joint_states carries NaN from now on")
             positions[1] = math.nan
         velocities = [float(v) for v in self.velocities] + [0.0, 0.0]
         return {"header": self._header(), "name": list(CONTROLLER_JOINTS + HEAD_JOINTS),
@@ -479,7 +524,7 @@ class FetchSim:
                 "transform": frames.to_transform(pose)}
 
     def _publish_static(self) -> None:
-        self.server.publish("/tf_static", {"transforms": [
+        self._send("/tf_static", {"transforms": [
             self._stamped(p, c, pose) for p, c, pose in frames.static_chain()]})
 
     def _odom(self) -> dict:
@@ -508,17 +553,25 @@ class FetchSim:
         m = self.camera_model
         camera = Camera(m.width, m.height, m.fx, m.fy, m.cx, m.cy, tuple(pose[:3, 3]),
                         tuple(map(tuple, pose[:3, :3])))
-        frame = self.sensor.apply(observe_state(state, camera))
+        seed = int(np.random.SeedSequence([self._seed, self._looks]).generate_state(1)[0])
+        sensor = Sensor(self._sensor_config, seed)
+        frame = sensor.apply(observe_state(state, camera))
         depth_mm = np.asarray(frame.depth, dtype="<u2")  # the sensor model gives 16UC1 mm
         header = {"seq": 0, "stamp": ros_time(now), "frame_id": frames.CAMERA_FRAME}
-        self.server.publish("/head_camera/rgb/image_raw", {
+        self._send("/head_camera/rgb/image_raw", {
             "header": header, "height": m.height, "width": m.width, "encoding": "rgb8",
             "is_bigendian": 0, "step": 3 * m.width,
             "data": encode_uint8(np.ascontiguousarray(frame.rgb, dtype=np.uint8).tobytes())})
-        self.server.publish("/head_camera/depth_registered/image_raw", {
+        self._send("/head_camera/depth_registered/image_raw", {
             "header": header, "height": m.height, "width": m.width, "encoding": "16UC1",
             "is_bigendian": 0, "step": 2 * m.width, "data": encode_uint8(depth_mm.tobytes())})
-        self.server.publish("/head_camera/rgb/camera_info", camera_info(m, header))
+        self._send("/head_camera/rgb/camera_info", camera_info(m, header))
+
+
+def _abort(handle: GoalHandle, code: int, text: str) -> None:
+    """Fetch's controllers accept a goal, then abort it (never reject it)."""
+    handle.accept()
+    handle.abort({"error_code": code, "error_string": text}, text)
 
 
 def camera_info(m: CameraModel, header: dict) -> dict:

@@ -30,6 +30,7 @@ class Peer:
 
     def __init__(self, config: Config, scene: Scene, *, port: int = 9090, can_port: int = 0,
                  rate: float = 1.0, faults: frozenset[str] = frozenset(),
+                 missing: frozenset[str] = frozenset(),
                  log: Callable[[str], None] = lambda line: print(line, flush=True)) -> None:
         unknown = sorted(set(faults) - set(FAULTS))
         if unknown:
@@ -40,7 +41,7 @@ class Peer:
         self.server = RosbridgeServer("127.0.0.1", port)
         self.sim = FetchSim(config, scene, self.server, rate=rate,
                             faults=frozenset(f for f in faults if f not in VALVE_FAULTS),
-                            log=log)
+                            missing=missing, log=log)
         self.valve = None
         self.can_server = None
 

@@ -1,0 +1,183 @@
+"""``--robot fetch`` end to end against ``python -m staxbt.fetch peer``: every byte over the
+real protocols (rosbridge v2 JSON on a websocket, CAN frames from the DBC over socketcand), the
+two programs in their own processes, as a user runs them."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from staxbt.bt.recorder import read_recording
+
+from fetch_wire import PeerProcess, stack_scene
+
+TRIAL_TIMEOUT = 180
+
+
+def _outcomes(path) -> list[dict]:
+    return read_recording(path).topic("/robot/outcome")
+
+
+def _no_traceback(text: str) -> None:
+    assert "Traceback" not in text, text
+
+
+def _valve(line: str) -> dict[str, str]:
+    """The peer's last line: 'peer: valve vacuum=on pressure=... kPa holding=box commands=n'."""
+    assert line.startswith("peer: valve "), line
+    return dict(re.findall(r"(\w+)=(\S+)", line))
+
+
+def _nothing_dropped(peer_text: str, run_text: str) -> None:
+    """The software let go of an object only to place it: every release the peer saw the
+    vacuum switched off for was one of the robot's placements."""
+    released = [line for line in peer_text.splitlines()
+                if "lets go of" in line and "the vacuum was switched off" in line]
+    placements = [line for line in run_text.splitlines()
+                  if line.startswith("fetch: vacuum off: placing")]
+    assert len(released) <= len(placements), (released, placements)
+
+
+@pytest.fixture
+def stack(tmp_path):
+    return stack_scene(tmp_path / "stack.json")
+
+
+def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path):
+    peer = PeerProcess(tmp_path)
+    try:
+        run = peer.run("--record", str(tmp_path / "trial.mcap"))
+        code = run.finish(TRIAL_TIMEOUT)
+        ended, _ = run.wait_for("SUCCESS", 1)
+    finally:
+        last = peer.stop()
+    assert code == 0, run.text
+    _no_traceback(run.text)
+    assert run.lines[-1][0] - ended < 2.0  # the process exits at once after the trial
+    assert re.search(r"step +1: .* -> done", run.text)
+    debug = subprocess.run([sys.executable, "-m", "staxbt.debug", str(tmp_path / "trial.mcap")],
+                           capture_output=True, text=True, timeout=120)
+    assert debug.returncode == 0, debug.stderr
+    assert "robot fetch" in debug.stdout and "verdict: SUCCESS" in debug.stdout
+    assert _valve(last)["holding"] == "nothing"
+    _nothing_dropped(peer.out.text, run.text)
+
+
+# Each fault, the scene it needs (a suction move for the valve's faults) and what it must end in:
+# a step's outcome (status, words of its reason) in the recording, or the trial's robot fault.
+FAULTS = {
+    "invalid-joints": (False, ("kinematic_failure", "INVALID_JOINTS (-2)"), None),
+    "tolerance": (False, ("aborted", "PATH_TOLERANCE_VIOLATED (-4)"), None),
+    "preempt": (False, ("preempted", "preempted"), None),
+    "runstop": (False, ("run_stopped", "run-stopped"), None),
+    "no-seal": (True, ("suction_lost", "no seal"), None),
+    "vacuum-lost": (True, ("suction_lost", "vacuum lost while carrying"), None),
+    "can-silent": (True, None, "robot fault: the suction valve is silent"),
+    "silent-status": (False, None, "robot fault: the arm controller is silent"),
+    "nan-joints": (False, None, "robot fault: invalid joint state: shoulder_pan_joint is null"),
+    "drop-socket": (False, None, "robot fault: lost the ROS bridge"),
+}
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_each_fault_ends_in_its_outcome_and_drops_nothing(fault, tmp_path, stack):
+    suction, outcome, failure = FAULTS[fault]
+    scene = ["--scene", str(stack)] if suction else []
+    peer = PeerProcess(tmp_path, "--fault", fault, *scene)
+    try:
+        run = peer.run("--max-steps", "2", "--record", str(tmp_path / "trial.mcap"))
+        code = run.finish(TRIAL_TIMEOUT)
+    finally:
+        last = peer.stop()
+    _no_traceback(run.text + peer.out.text)
+    assert f"fault {fault}" in peer.out.text or fault in ("no-seal", "vacuum-lost", "can-silent")
+    if outcome is not None:
+        status, words = outcome
+        assert any(o["status"] == status and words in o["reason"]
+                   for o in _outcomes(tmp_path / "trial.mcap")), run.text
+        assert code in (0, 1)
+    if failure is not None:
+        assert code == 1
+        assert failure in run.text, run.text
+    valve = _valve(last)
+    _nothing_dropped(peer.out.text, run.text)
+    if fault == "can-silent":  # the valve went silent holding the top box: still held
+        assert valve["vacuum"] == "on" and valve["holding"] == "top", last
+    if fault == "no-seal":
+        assert valve["holding"] == "nothing" and valve["vacuum"] == "off", last
+    if fault == "runstop":
+        assert "run-stop released: going on" in run.text
+
+
+def test_a_lost_bridge_is_reported_within_two_seconds(tmp_path):
+    peer = PeerProcess(tmp_path, "--fault", "drop-socket")
+    try:
+        run = peer.run("--max-steps", "2")
+        dropped, _ = peer.out.wait_for("peer: fault drop-socket", TRIAL_TIMEOUT)
+        reported, _ = run.wait_for("FAILURE: robot fault: lost the ROS bridge", 10)
+        assert run.finish(30) == 1
+    finally:
+        peer.stop()
+    assert reported - dropped < 2.0
+
+
+def test_ctrl_c_mid_trial_exits_cleanly_and_keeps_the_recording(tmp_path):
+    peer = PeerProcess(tmp_path)
+    try:
+        run = peer.run("--record", str(tmp_path / "trial.mcap"))
+        run.wait_for("step  1:", TRIAL_TIMEOUT)
+        run.proc.send_signal(signal.SIGINT)
+        code = run.finish(15)
+    finally:
+        peer.stop()
+    assert code == 130, run.text
+    assert "interrupted" in run.text
+    _no_traceback(run.text)
+    recording = read_recording(tmp_path / "trial.mcap")
+    assert recording.topic("/trial/end")[0]["interrupted"] is True
+    assert len(recording.topic("/step")) >= 1
+
+
+def test_check_passes_against_the_peer_and_names_what_is_missing(tmp_path):
+    peer = PeerProcess(tmp_path)
+    try:
+        ok = subprocess.run([sys.executable, "-m", "staxbt.fetch", "check", "--bridge",
+                             peer.bridge, "--can", peer.can, "--calibration",
+                             str(tmp_path / peer.calibration)],
+                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    finally:
+        peer.stop()
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    lines = ok.stdout.splitlines()
+    assert any(re.match(r"ok +/joint_states +\d+\.\d Hz", line) for line in lines), ok.stdout
+    assert any(line.startswith("ok") and "valve on socketcand" in line for line in lines)
+    assert not any(line.startswith("MISSING") for line in lines)
+
+    peer = PeerProcess(tmp_path, "--missing", "/odom")
+    try:
+        bad = subprocess.run([sys.executable, "-m", "staxbt.fetch", "check", "--bridge",
+                              peer.bridge, "--can", peer.can, "--calibration",
+                              str(tmp_path / peer.calibration)],
+                             capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    finally:
+        peer.stop()
+    assert bad.returncode == 1
+    missing = [line for line in bad.stdout.splitlines() if line.startswith("MISSING")]
+    assert missing and all("/odom" in line or "odom ->" in line for line in missing), bad.stdout
+    _no_traceback(bad.stdout + bad.stderr)
+
+
+def test_check_without_a_robot_fails_in_one_line_per_item(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "staxbt.fetch", "check", "--bridge",
+                          "ws://127.0.0.1:9", "--can", "socketcand:127.0.0.1:9:valve",
+                          "--calibration", str(tmp_path / "none.toml")],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    lines = [line for line in out.stdout.splitlines() if line.startswith("MISSING")]
+    assert len(lines) == 3, out.stdout  # the bridge, the valve, the calibration
+    assert "rosbridge_websocket.launch" in lines[0]
+    _no_traceback(out.stdout + out.stderr)
