@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -107,18 +107,23 @@ def _peer(args: argparse.Namespace) -> int:
     calibration = args.calibration_out or Path("peer_calibration.toml")
     peer = Peer(config, scene, port=args.port, can_port=args.can_port, rate=args.rate,
                 faults=frozenset(args.fault), missing=frozenset(args.missing))
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    # SIGTERM stops the peer as Ctrl-C does. The handler only raises: a handler that took a
+    # lock (an Event's) could interrupt the main thread holding it and wait for ever.
+    signal.signal(signal.SIGTERM, _interrupt)
     peer.start()
     try:
         peer.write_calibration(calibration)
         print(peer.command(calibration), flush=True)
-        while not stop.wait(0.2):
-            pass
+        while True:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        return 0
     finally:
         print(peer.stop(), flush=True)
-    return 0
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def _check(args: argparse.Namespace) -> int:

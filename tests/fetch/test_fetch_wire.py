@@ -95,10 +95,13 @@ def test_each_fault_ends_in_its_outcome_and_drops_nothing(fault, tmp_path, stack
         last = peer.stop()
     _no_traceback(run.text + peer.out.text)
     assert f"fault {fault}" in peer.out.text or fault in ("no-seal", "vacuum-lost", "can-silent")
-    if outcome is not None:
+    if outcome is not None:  # logged by the robot; recorded too when it ended an action's step
         status, words = outcome
-        assert any(o["status"] == status and words in o["reason"]
-                   for o in _outcomes(tmp_path / "trial.mcap")), run.text
+        logged = [line for line in run.text.splitlines()
+                  if line.startswith(f"fetch: {status}: ") and words in line]
+        recorded = [o for o in _outcomes(tmp_path / "trial.mcap")
+                    if o["status"] == status and words in o["reason"]]
+        assert logged or recorded, run.text
         assert code in (0, 1)
     if failure is not None:
         assert code == 1

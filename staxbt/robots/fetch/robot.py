@@ -450,6 +450,14 @@ class FetchRobot:
         self._lost_vacuum = pressure
 
     def _judge(self, result, piece: Piece) -> Outcome | None:
+        """What a goal's result means (None: it succeeded); every other result is logged,
+        the arm's way home included (the tree records only the actions' outcomes)."""
+        outcome = self._meaning(result, piece)
+        if outcome is not None:
+            self.log(f"fetch: {outcome.status}: {outcome.reason}")
+        return outcome
+
+    def _meaning(self, result, piece: Piece) -> Outcome | None:
         code = int((result.result or {}).get("error_code", 0) or 0)
         if result.status == SUCCEEDED and code == 0:
             return None

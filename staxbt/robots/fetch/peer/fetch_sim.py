@@ -23,7 +23,9 @@ Faults (``--fault``) make the robot misbehave the way a real one can; each is do
 
 from __future__ import annotations
 
+import contextlib
 import math
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -175,6 +177,9 @@ class FetchSim:
         self._clock = _Clock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._camera_thread: threading.Thread | None = None
+        # Frames to draw: (camera pose, state, stamp); the newest only, drawn off the physics.
+        self._frames: queue.Queue = queue.Queue(maxsize=1)
         self._seq = 0
         self._advertise()
         self.arm_server = ActionServer(server, ARM_CONTROLLER,
@@ -193,11 +198,16 @@ class FetchSim:
         self._publish_static()
         self._thread = threading.Thread(target=self._run, name="fetch-sim", daemon=True)
         self._thread.start()
+        self._camera_thread = threading.Thread(target=self._run_camera, name="fetch-camera",
+                                               daemon=True)
+        self._camera_thread.start()
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+        self._frames.put(None)
+        for thread in (self._thread, self._camera_thread):
+            if thread is not None:
+                thread.join(timeout=5)
         self.arm_server.stop()
         self.head_server.stop()
 
@@ -501,7 +511,14 @@ class FetchSim:
         for topic, msg in messages:
             self._send(topic, msg)
         if camera is not None:
-            self._publish_camera(*camera)
+            with contextlib.suppress(queue.Full):  # the camera is still drawing the last one
+                self._frames.put_nowait(camera)
+
+    def _run_camera(self) -> None:
+        """Draw and send frames on their own thread: a 640x480 frame takes tens of ms, which
+        the physics and /joint_states must not wait for."""
+        while (job := self._frames.get()) is not None:
+            self._publish_camera(*job)
 
     def _joint_states(self) -> dict:
         positions = [float(v) for v in self.joints] + [float(v) for v in self.head]
