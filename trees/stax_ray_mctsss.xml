@@ -26,8 +26,17 @@
   <!-- Rank, execute the first feasible action, count it, look again. -->
   <BehaviorTree ID="Step">
     <Sequence name="step">
-      <SelectAction name="rank" policy="mctsss:k=2,m=500" belief="{belief}" ranked="{ranked}"
-                    decision_s="{decision_s}"/>
+      <!-- A noisy frame can leave nothing to rank: look once more before giving up. -->
+      <Fallback name="rank, or look once more">
+        <SelectAction name="rank" policy="mctsss:k=2,m=500" belief="{belief}" ranked="{ranked}"
+                      decision_s="{decision_s}"/>
+        <Sequence name="nothing to rank: look again">
+          <Perceive name="look before ranking again" belief="{belief}"/>
+          <SelectAction name="rank again" policy="mctsss:k=2,m=500" belief="{belief}" ranked="{ranked}"
+                        decision_s="{decision_s}"/>
+        </Sequence>
+        <FailTrial reason="no action to rank, twice" failure="{failure}"/>
+      </Fallback>
       <Fallback name="act, or give up">
         <RecoveryNode name="first feasible action" number_of_retries="1000">
           <Sequence name="take the next ranked action">
