@@ -109,7 +109,9 @@ def _peer(args: argparse.Namespace) -> int:
                 faults=frozenset(args.fault), missing=frozenset(args.missing))
     # SIGTERM stops the peer as Ctrl-C does. The handler only raises: a handler that took a
     # lock (an Event's) could interrupt the main thread holding it and wait for ever.
-    signal.signal(signal.SIGTERM, _interrupt)
+    # Both installed explicitly: a shell starts background jobs with SIGINT ignored.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
     peer.start()
     try:
         peer.write_calibration(calibration)

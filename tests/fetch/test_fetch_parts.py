@@ -205,3 +205,18 @@ def test_transform_messages_round_trip():
                                "rotation": {"x": 0, "y": 0, "z": 0, "w": 1}})
     q = Rotation.from_matrix(pose[:3, :3]).as_quat()
     assert np.allclose(frames.pose(pose[:3, 3], q), pose)
+
+
+def test_the_fetch_command_refuses_bad_input_in_one_line(capsys):
+    from staxbt.fetch import main
+    from staxbt.robots.fetch.peer.fetch_sim import FAULTS
+
+    assert main(["peer", "--fault", "help"]) == 0
+    listed = capsys.readouterr().out
+    assert all(name in listed for name in FAULTS)
+    assert main(["peer", "--fault", "bogus"]) == 2
+    assert "--fault bogus: unknown" in capsys.readouterr().err
+    assert main(["peer", "--rate", "0"]) == 2
+    assert "--rate must lie in (0, 50]" in capsys.readouterr().err
+    assert main(["check", "--bridge", "http://nowhere"]) == 2
+    assert "[fetch] bridge: must be a websocket URL" in capsys.readouterr().err

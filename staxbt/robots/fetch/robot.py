@@ -10,9 +10,11 @@ What a step does on the robot:
   from hidden truth) and the arm's joints read from ``/joint_states``, over the base stations,
   with the same planner and ruckig timing as ``sim``;
 - **execute**: the base drives to the plan's station (``cmd_vel`` with ``odom`` feedback:
-  turn, drive straight, turn), the torso rises, then one FollowJointTrajectory goal per piece
-  between vacuum switches (:mod:`staxbt.robots.fetch.arm`); "vacuum on" waits for the seal,
-  the carry is watched by the valve's pressure.
+  turn, drive straight, turn), the torso rises (the motion is planned again where the base
+  stands if it ended more than ``REPLAN_OFFSET`` off, or if the arm moved), then one
+  FollowJointTrajectory goal per piece between vacuum switches
+  (:mod:`staxbt.robots.fetch.arm`); "vacuum on" waits for the seal, the carry is watched by
+  the valve's pressure.
 
 Outcomes: an aborted or rejected goal that could not run (INVALID_GOAL, INVALID_JOINTS,
 OLD_HEADER_TIMESTAMP) is a ``kinematic_failure`` naming the code; a tolerance violation is
