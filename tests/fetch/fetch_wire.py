@@ -93,8 +93,8 @@ class PeerProcess:
 def stack_scene(path: Path) -> Path:
     """A box on a low board that spans the shelf, in front of the target: the first action can
     only be a suction move of the box (the board carries it and has no room to be pushed)."""
-    state = make_state([box("board", (0.76, 0.10, 0.03), (0.0, 0.0, 0.0), (200, 60, 60)),
-                        box("top", (0.12, 0.08, 0.10), (0.0, 0.0, 0.03), (60, 60, 200))],
+    state = make_state([box("board", (0.76, 0.10, 0.015), (0.0, 0.0, 0.0), (200, 60, 60)),
+                        box("top", (0.12, 0.08, 0.11), (0.0, 0.0, 0.015), (60, 60, 200))],
                        target=target_at(0.0, -0.15), support={"top": "board"})
     save_scenes(path, [Scene(state, seed=7)])
     return path

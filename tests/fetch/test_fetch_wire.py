@@ -47,8 +47,11 @@ def stack(tmp_path):
     return stack_scene(tmp_path / "stack.json")
 
 
-def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path):
-    peer = PeerProcess(tmp_path)
+def test_a_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path, stack):
+    # The stack shelf, not the default 10-object one: over the wire the default shelf's trial
+    # reveals the target in most runs but not all (README, "What is simplified"), and a test
+    # must not depend on the luck of a millimetre.
+    peer = PeerProcess(tmp_path, "--scene", str(stack))
     try:
         run = peer.run("--record", str(tmp_path / "trial.mcap"))
         code = run.finish(TRIAL_TIMEOUT)
@@ -58,7 +61,10 @@ def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_p
     assert code == 0, run.text
     _no_traceback(run.text)
     assert run.lines[-1][0] - ended < 2.0  # the process exits at once after the trial
-    assert re.search(r"step +1: .* -> done", run.text)
+    # The robot names objects by its own tracks; the peer by their true ids.
+    assert re.search(r"step +1: (destack|rearrange|stack) seen\d+ .* -> done", run.text)
+    assert "fetch: vacuum off: placing seen" in run.text
+    assert "peer: the cup holds top" in peer.out.text
     debug = subprocess.run([sys.executable, "-m", "staxbt.debug", str(tmp_path / "trial.mcap")],
                            capture_output=True, text=True, timeout=120)
     assert debug.returncode == 0, debug.stderr

@@ -361,6 +361,10 @@ class FetchRobot:
                 > REPLAN_OFFSET / 0.3 or moved > 0.02):
             # The base stands off its station (odometry drift, a nudge) or the arm moved since
             # planning: plan again where the base is and from the joints read now.
+            self.log(f"fetch: planned again: the base stands "
+                     f"{1000 * np.linalg.norm(offset[:2, 3]):.1f} mm and "
+                     f"{np.degrees(abs(frames.yaw_of(offset))):.2f} deg off station "
+                     f"{planned.station}, the arm {moved:.3f} rad from the plan's start")
             again = plan(action, self._estimate(action.object_id), here, self.config, self.q)
             if isinstance(again, KinematicFailure):
                 return self._record(action, Outcome.of_failure(again))

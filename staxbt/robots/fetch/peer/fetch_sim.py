@@ -83,6 +83,7 @@ MAX_LINEAR, MAX_ANGULAR = 1.0, 1.5  # m/s, rad/s
 # that needs the face within millimetres would rarely seal on a real robot either.
 BELLOWS_STROKE = 0.015  # m
 PLACED_GAP = 0.01  # m: an object let go of this close above its support was placed
+MOVED_REPORTED = 0.01  # m: an object a goal moved farther than this is logged
 GRIP_TOLERANCE = 0.005  # m
 FAULT_AT = 0.4  # share of the first arm goal's duration where mid-motion faults strike
 RUNSTOP_HOLD = 2.0  # s the run-stop stays pressed
@@ -108,6 +109,7 @@ class _ArmGoal:
     handle: GoalHandle
     trajectory: Trajectory
     fault: str | None = None  # the mid-motion fault this goal carries
+    before: dict[str, np.ndarray] = field(default_factory=dict)  # object positions at the start
 
 
 @dataclass
@@ -268,6 +270,7 @@ class FetchSim:
         self.joints = traj.at(t)
         self.velocities = (self.joints - previous) / self.world.dt
         if t >= traj.end:
+            self._report_moved(goal)
             self._arm_goal = None
             self._first_goal_ended = True
             self.velocities[:] = 0.0
@@ -275,6 +278,19 @@ class FetchSim:
                 goal.handle.succeed({"error_code": SUCCESSFUL, "error_string": ""})
             else:  # pragma: no cover - the simulated joints follow exactly
                 goal.handle.abort({"error_code": -5, "error_string": "goal tolerance"})
+
+    def _positions(self) -> dict[str, np.ndarray]:
+        return {oid: pose[:3, 3].copy() for oid, pose in self.world.poses().items()}
+
+    def _report_moved(self, goal: _ArmGoal) -> None:
+        """Log the objects a goal moved (the held one aside): what the tool met on its way."""
+        moved = {oid: float(np.linalg.norm(p - goal.before[oid]))
+                 for oid, p in self._positions().items()
+                 if oid in goal.before and oid != self.world.held}
+        far = {oid: d for oid, d in moved.items() if d > MOVED_REPORTED}
+        if far:
+            self.log("peer: the arm's goal moved " + ", ".join(
+                f"{oid} by {100 * d:.1f} cm" for oid, d in sorted(far.items())))
 
     def _strike(self, goal: _ArmGoal) -> None:
         """A mid-motion fault of the first arm goal."""
@@ -415,7 +431,7 @@ class FetchSim:
             fault = next((f for f in ("tolerance", "preempt", "drop-socket", "runstop")
                           if f in self.faults), None) if first else None
             handle.accept()
-            self._arm_goal = _ArmGoal(handle, traj, fault)
+            self._arm_goal = _ArmGoal(handle, traj, fault, self._positions())
             if first and "silent-status" in self.faults:
                 self.log("peer: fault silent-status: the arm's status topic stops")
                 self.arm_server.silent = True
