@@ -35,11 +35,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from staxbt.config import Config
-from staxbt.motion.kinematics import ARM_JOINTS, TORSO_JOINT
 from staxbt.render.camera import Camera
 from staxbt.render.observation import observe_state
 from staxbt.render.sensor import Sensor
 from staxbt.robots.fetch import frames
+from staxbt.robots.fetch.arm import CONTROLLER_JOINTS
 from staxbt.robots.fetch.peer.actionlib_server import ActionServer, GoalHandle
 from staxbt.robots.fetch.peer.controller import (
     ERROR_NAMES,
@@ -52,6 +52,7 @@ from staxbt.robots.fetch.peer.controller import (
     within_goal_tolerance,
 )
 from staxbt.robots.fetch.peer.rosbridge import RosbridgeServer, encode_uint8, ros_time
+from staxbt.robots.fetch.touch import tcp_in_base
 from staxbt.robots.reach import stations
 from staxbt.robots.sim.state import reconstruct
 from staxbt.robots.sim.world import ShelfWorld
@@ -71,7 +72,6 @@ FAULTS = {
 }
 ARM_CONTROLLER = "arm_with_torso_controller/follow_joint_trajectory"
 HEAD_ACTION = "head_controller/point_head"
-CONTROLLER_JOINTS = (TORSO_JOINT, *ARM_JOINTS)
 HEAD_JOINTS = ("head_pan_joint", "head_tilt_joint")
 HEAD_SPEED = 1.57  # rad/s
 HEAD_SETTLED = 0.005  # rad
@@ -86,7 +86,7 @@ PLACED_GAP = 0.01  # m: an object let go of this close above its support was pla
 MOVED_REPORTED = 0.01  # m: an object a goal moved farther than this is logged
 GRIP_TOLERANCE = 0.005  # m
 FAULT_AT = 0.4  # share of the first arm goal's duration where mid-motion faults strike
-RUNSTOP_HOLD = 2.0  # s the run-stop stays pressed
+RUNSTOP_HOLD = 2.0  # s of wall-clock time the run-stop stays pressed (a person, not the sim)
 STAMP_EPOCH = 1_700_000_000.0  # the peer's ROS clock: this plus simulated time
 PERIODS = {"joint_states": 0.01, "tf": 0.02, "odom": 0.02, "robot_state": 0.1,
            "camera": 1 / 15}  # s of wall-clock time
@@ -245,7 +245,7 @@ class FetchSim:
     def _tick(self, dt: float) -> None:
         self._clock.sim += dt
         t = self.now
-        if self.runstopped and self._clock.sim >= self._runstop_until:
+        if self.runstopped and time.perf_counter() >= self._runstop_until:
             self.runstopped = False
             self.log("peer: run-stop released")
         self._move_arm(t)
@@ -309,7 +309,7 @@ class FetchSim:
             goal.handle.preempt({"error_code": SUCCESSFUL, "error_string": "preempted"})
         elif fault == "runstop":
             self.runstopped = True
-            self._runstop_until = self._clock.sim + RUNSTOP_HOLD
+            self._runstop_until = time.perf_counter() + RUNSTOP_HOLD
             goal.handle.abort({"error_code": PATH_TOLERANCE_VIOLATED,
                                "error_string": "run-stopped: motors disabled"})
 
@@ -339,9 +339,7 @@ class FetchSim:
     def _tool_pose(self) -> np.ndarray:
         """The TCP in the shelf frame: the arm's forward kinematics at the base's pose, the
         torso lifting the whole arm along base z."""
-        in_base = np.linalg.inv(self._arm.base_pose) @ self._arm.fk(self.joints[1:])
-        in_base[2, 3] += self.joints[0] - self._arm.placement.torso
-        return self.base_in_shelf() @ in_base
+        return self.base_in_shelf() @ tcp_in_base(self._arm, self.joints[0], self.joints[1:])
 
     def camera_in_shelf(self) -> np.ndarray:
         return self.base_in_shelf() @ frames.camera_in_base(self.joints[0], *self.head)
