@@ -8,11 +8,11 @@ import numpy as np
 from staxbt.config import DEFAULT
 from staxbt.motion.tool import working_pose
 from staxbt.robots.fetch.actionlib import ActionClient
-from staxbt.robots.fetch.arm import Piece, goal_message
+from staxbt.robots.fetch.arm import Piece, goal_message, read_joints
 from staxbt.robots.fetch.bridge import Bridge
 from staxbt.robots.fetch.calibration import TOUCH_POINTS, Calibration
 from staxbt.robots.fetch.peer.peer import Peer
-from staxbt.robots.fetch.touch import calibrate, read_joints
+from staxbt.robots.fetch.touch import calibrate
 from staxbt.robots.reach import stations
 from staxbt.world.scene import Scene
 

@@ -151,13 +151,16 @@ def test_ctrl_c_mid_trial_exits_cleanly_and_keeps_the_recording(tmp_path):
     assert len(recording.topic("/step")) >= 1
 
 
+def _check(peer: PeerProcess, tmp_path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "staxbt.fetch", "check", "--bridge", peer.bridge,
+                           "--can", peer.can, "--calibration", str(tmp_path / peer.calibration)],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+
+
 def test_check_passes_against_the_peer_and_names_what_is_missing(tmp_path):
     peer = PeerProcess(tmp_path)
     try:
-        ok = subprocess.run([sys.executable, "-m", "staxbt.fetch", "check", "--bridge",
-                             peer.bridge, "--can", peer.can, "--calibration",
-                             str(tmp_path / peer.calibration)],
-                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        ok = _check(peer, tmp_path)
     finally:
         peer.stop()
     assert ok.returncode == 0, ok.stdout + ok.stderr
@@ -168,10 +171,7 @@ def test_check_passes_against_the_peer_and_names_what_is_missing(tmp_path):
 
     peer = PeerProcess(tmp_path, "--missing", "/odom")
     try:
-        bad = subprocess.run([sys.executable, "-m", "staxbt.fetch", "check", "--bridge",
-                              peer.bridge, "--can", peer.can, "--calibration",
-                              str(tmp_path / peer.calibration)],
-                             capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        bad = _check(peer, tmp_path)
     finally:
         peer.stop()
     assert bad.returncode == 1

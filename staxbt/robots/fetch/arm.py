@@ -12,6 +12,7 @@ Units: seconds, radians (the torso in metres).
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +59,21 @@ def pieces(plan: MotionPlan, torso: float) -> list[Piece]:
         label = "+".join(dict.fromkeys(names[s] for s in joints.segment[keep]))
         out.append(Piece(label, joints.times[index] - joints.times[index[0]], q))
     return out
+
+
+def read_joints(msg: dict) -> tuple[float, np.ndarray]:
+    """The torso and the arm joints (ARM_JOINTS order) of a ``sensor_msgs/JointState``, by
+    name; ValueError naming a joint that is missing or not a finite number."""
+    by_name = dict(zip(msg.get("name") or [], msg.get("position") or [], strict=False))
+    values = []
+    for joint in CONTROLLER_JOINTS:
+        v = by_name.get(joint)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            why = ("missing" if joint not in by_name else
+                   "null (NaN on the wire)" if v is None else f"{v!r}")
+            raise ValueError(f"{joint} is {why}")
+        values.append(float(v))
+    return values[0], np.array(values[1:])
 
 
 def goal_message(piece: Piece) -> dict:

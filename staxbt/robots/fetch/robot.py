@@ -39,12 +39,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from staxbt.config import Config, ConfigError
-from staxbt.motion.kinematics import ARM_JOINTS, TORSO_JOINT, BasePlacement, FetchArm
+from staxbt.motion.kinematics import BasePlacement, FetchArm
 from staxbt.motion.planner import KinematicFailure, plan, reset_plan
 from staxbt.motion.timing import time_joint_move
 from staxbt.perception.belief import Belief
 from staxbt.render.observation import Observation
-from staxbt.robots.base import KINEMATIC_FAILURE, Motion, Outcome, RobotFault
+from staxbt.robots.base import (
+    KINEMATIC_FAILURE,
+    Motion,
+    Outcome,
+    RobotFault,
+    execute_now,
+    reset_now,
+)
 from staxbt.robots.fetch import frames
 from staxbt.robots.fetch.actionlib import ActionClient, ActionSilentError, Goal
 from staxbt.robots.fetch.arm import (
@@ -53,8 +60,9 @@ from staxbt.robots.fetch.arm import (
     describe_error,
     goal_message,
     pieces,
+    read_joints,
 )
-from staxbt.robots.fetch.bridge import Bridge, BridgeError
+from staxbt.robots.fetch.bridge import Bridge, BridgeError, same_stamp
 from staxbt.robots.fetch.calibration import Calibration, CalibrationError
 from staxbt.robots.fetch.camera import FrameError, observation
 from staxbt.robots.fetch.tf import TfBuffer, TfError
@@ -214,13 +222,7 @@ class FetchRobot:
             return done.value
 
     def execute(self, action: Action) -> Outcome:
-        motion = self.plan(action)
-        if isinstance(motion, Outcome):
-            return motion
-        self.start(motion)
-        while (outcome := self.step()) is None:
-            pass
-        return outcome
+        return execute_now(self, action)
 
     def start_reset(self) -> None:
         if self._run is not None:
@@ -228,10 +230,7 @@ class FetchRobot:
         self._run = _Run(self._go_home("reset"), time.perf_counter())
 
     def reset_arm(self) -> Outcome:
-        self.start_reset()
-        while (outcome := self.step()) is None:
-            pass
-        return outcome
+        return reset_now(self)
 
     # --- watchdogs -----------------------------------------------------------------------
 
@@ -267,19 +266,12 @@ class FetchRobot:
         if msg is None:
             raise RobotFault(f"no {self.fc.joint_states_topic} within "
                              f"{self.fc.connect_timeout:g} s")
-        names = list(msg.get("name") or [])
-        positions = list(msg.get("position") or [])
-        by_name = dict(zip(names, positions, strict=False))
-        values = []
-        for joint in (TORSO_JOINT, *ARM_JOINTS):
-            v = by_name.get(joint)
-            if v is None or not isinstance(v, int | float) or not math.isfinite(v):
-                why = ("missing" if joint not in by_name else
-                       "null (NaN on the wire)" if v is None else f"{v!r}")
-                raise RobotFault(f"invalid joint state: {joint} is {why} in "
-                                 f"{self.fc.joint_states_topic}")
-            values.append(float(v))
-        return np.array(values[1:]), values[0]
+        try:
+            torso, q = read_joints(msg)
+        except ValueError as exc:
+            raise RobotFault(f"invalid joint state: {exc} in {self.fc.joint_states_topic}"
+                             ) from None
+        return q, torso
 
     def _base_in_odom(self) -> np.ndarray:
         msg = self._odom.get(timeout=self.fc.connect_timeout)
@@ -622,7 +614,7 @@ class FetchRobot:
         topics = {fc.rgb_topic: "sensor_msgs/Image", fc.depth_topic: "sensor_msgs/Image",
                   fc.camera_info_topic: "sensor_msgs/CameraInfo"}
         try:
-            msgs = self.bridge.snapshot(topics, timeout=SNAPSHOT_TIMEOUT, match=_same_stamp)
+            msgs = self.bridge.snapshot(topics, timeout=SNAPSHOT_TIMEOUT, match=same_stamp)
         except BridgeError as exc:
             self._check()
             raise RobotFault(f"no camera frame: {exc}") from None
@@ -665,10 +657,4 @@ class FetchRobot:
     def _record(self, action: Action, outcome: Outcome) -> Outcome:
         self.history.append((action, outcome))
         return outcome
-
-
-def _same_stamp(msgs: dict[str, dict]) -> bool:
-    stamps = {tuple(sorted(((m.get("header") or {}).get("stamp") or {}).items()))
-              for m in msgs.values()}
-    return len(stamps) == 1
 

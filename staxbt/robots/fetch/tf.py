@@ -51,12 +51,6 @@ class TfBuffer:
         """A /tf_static message."""
         self.on_message(msg, static=True)
 
-    def frames(self) -> dict[str, float]:
-        """Every known child frame with the age (s) of its latest transform."""
-        now = time.monotonic()
-        with self._lock:
-            return {child: now - got for child, (_, _, got, _) in self._parents.items()}
-
     def lookup(self, target: str, source: str, not_before: float = 0.0) -> np.ndarray:
         """T_target_source: poses in ``source`` expressed in ``target``; TfError if there is
         none, or if a transform on the way is stamped before ``not_before`` (s)."""

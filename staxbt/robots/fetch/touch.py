@@ -10,14 +10,14 @@ kinematics in ``odom``, and fits the shelf frame to the points
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from staxbt.config import Config
-from staxbt.motion.kinematics import ARM_JOINTS, TORSO_JOINT, BasePlacement, FetchArm
+from staxbt.motion.kinematics import BasePlacement, FetchArm
 from staxbt.robots.fetch import frames
+from staxbt.robots.fetch.arm import read_joints
 from staxbt.robots.fetch.bridge import Bridge, BridgeError
 from staxbt.robots.fetch.calibration import (
     MAX_RESIDUAL_MM,
@@ -39,20 +39,6 @@ def tcp_in_base(arm: FetchArm, torso: float, q: np.ndarray) -> np.ndarray:
     return in_base
 
 
-def read_joints(msg: dict | None) -> tuple[float, np.ndarray]:
-    """Torso and arm joints of a JointState by name (CalibrationError when not usable)."""
-    if msg is None:
-        raise CalibrationError("no /joint_states from the robot")
-    by_name = dict(zip(msg.get("name") or [], msg.get("position") or [], strict=False))
-    values = []
-    for joint in (TORSO_JOINT, *ARM_JOINTS):
-        v = by_name.get(joint)
-        if not isinstance(v, int | float) or not math.isfinite(v):
-            raise CalibrationError(f"joint state: {joint} is {v!r}")
-        values.append(float(v))
-    return values[0], np.array(values[1:])
-
-
 def calibrate(config: Config, prompt: Prompt,
               points: Sequence[Sequence[float]] = TOUCH_POINTS) -> Calibration:
     """Touch ``points`` one by one (``prompt`` returns once the cup is on point k) and fit."""
@@ -70,7 +56,13 @@ def calibrate(config: Config, prompt: Prompt,
         for k, point in enumerate(points):
             prompt(k, point)
             bridge.check()
-            torso, q = read_joints(joints.get(timeout=fc.connect_timeout, newer=True))
+            msg = joints.get(timeout=fc.connect_timeout, newer=True)
+            if msg is None:
+                raise CalibrationError(f"no {fc.joint_states_topic} from the robot")
+            try:
+                torso, q = read_joints(msg)
+            except ValueError as exc:
+                raise CalibrationError(f"joint state: {exc}") from None
             base_msg = odom.get(timeout=fc.connect_timeout, newer=True)
             if base_msg is None:
                 raise CalibrationError(f"no {fc.odom_topic} from the robot")

@@ -22,12 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from staxbt.robots.fetch.arm import ERROR_CODES
+
 SUCCESSFUL, INVALID_GOAL, INVALID_JOINTS = 0, -1, -2
 OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED, GOAL_TOLERANCE_VIOLATED = -3, -4, -5
-ERROR_NAMES = {SUCCESSFUL: "SUCCESSFUL", INVALID_GOAL: "INVALID_GOAL",
-               INVALID_JOINTS: "INVALID_JOINTS", OLD_HEADER_TIMESTAMP: "OLD_HEADER_TIMESTAMP",
-               PATH_TOLERANCE_VIOLATED: "PATH_TOLERANCE_VIOLATED",
-               GOAL_TOLERANCE_VIOLATED: "GOAL_TOLERANCE_VIOLATED"}
+ERROR_NAMES = ERROR_CODES  # FollowJointTrajectory's result codes, named once (arm.py)
 GOAL_TOLERANCE = 0.02  # rad (m for the torso): robot_controllers' default
 
 
