@@ -3,10 +3,11 @@
 ``python -m staxbt.run --robot sim --config configs/fetch_head.toml`` on the default shelf
 (a generated 10-object shelf, seed 0): the sim robot's frames come from the head camera
 (position (0, 1.15, 0.55), tilted 17 degrees down) as a Carmine delivers them, perception
-segments them itself and rectifies them into the level view. Measured: SUCCESS after 16
-steps, about 25 s of wall time (the level camera's frames reveal the same shelf in 6). The
-outcome is sensitive to perception and action generation: with no-op rearrangements allowed on
-redrawn frames (a 1 mm "already there" test) the same trial ran out of its 20 steps.
+segments them itself and rectifies them into the level view. Measured: SUCCESS after 9 steps
+(16 before perception took the head camera's bound on each box's back, rectify.seen_backs;
+the level camera's frames reveal the same shelf in 6). The outcome is sensitive to perception
+and action generation: with no-op rearrangements allowed on redrawn frames (a 1 mm "already
+there" test) the same trial ran out of its 20 steps.
 """
 
 from __future__ import annotations

@@ -29,6 +29,7 @@ from staxbt.perception.rectify import (
     nearest_around,
     needs_rectifying,
     rectify,
+    seen_backs,
 )
 from staxbt.perception.segmentation import segment
 from staxbt.perception.tracking import Tracks, segment_chroma
@@ -87,14 +88,14 @@ class Belief:
 def perceive(observation: Observation, config: Config, previous: Belief | None = None) -> Belief:
     """The belief after ``observation``; ``previous`` carries the occupancy history and the
     objects' identities."""
-    frame, config, rectified = _in_view(observation, config)
+    frame, config, rectified, backs = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame
     mask = target_mask(frame, config.target)
     objects = tuple(estimate_objects(frame, config, target_segments(frame, mask),
                                      restored.shapes if restored else None,
                                      restored.measured if restored else None,
-                                     rays_past=not rectified))
+                                     rays_past=not rectified, backs=backs))
     tracks = previous.tracks if previous else None
     if config.perception.segmentation == "rgbd":
         names, tracks = (tracks or Tracks()).assign(objects, segment_chroma(frame.rgb,
@@ -120,15 +121,17 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                   tracks=tracks)
 
 
-def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config, bool]:
+def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config, bool,
+                                                       dict[int, float]]:
     """The frame segmented (RGB-D segmentation) and drawn into the level view when its camera
-    is elsewhere, the config whose sensor model describes the frame that results, and whether
-    it was drawn (rectified)."""
+    is elsewhere, the config whose sensor model describes the frame that results, whether it
+    was drawn (rectified), and, if so, the bounds on the objects' backs its camera saw."""
     if config.perception.segmentation == "rgbd":
         obs = replace(obs, segmentation=segment(obs.rgb, obs.depth, obs.camera, config),
                       labels={}, target_label=None, target_pixels_alone=None)
     view = Camera.from_config(config.camera)
     rectified = needs_rectifying(obs.camera, view)
+    backs = seen_backs(obs, obs.segmentation, config.sensor) if rectified else {}
     if rectified:
         obs = replace(rectify(obs, obs.segmentation, view, config.sensor), labels=obs.labels,
                       target_label=obs.target_label)
@@ -136,7 +139,7 @@ def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config, boo
         # Neither frame is exact any more (resampled, or cut by a segmenter that can miss an
         # edge by a pixel): perception restores it, as it does a real camera's.
         config = replace(config, sensor=effective_sensor(config.sensor, rectified))
-    return obs, config, rectified
+    return obs, config, rectified, backs
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:

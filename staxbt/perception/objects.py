@@ -107,7 +107,8 @@ class _Segment:
 def estimate_objects(obs: Observation, config: Config, target: set[int] | None = None,
                      shapes: dict[int, str] | None = None,
                      measured: np.ndarray | None = None,
-                     rays_past: bool = True) -> list[ObservedObject]:
+                     rays_past: bool = True,
+                     backs: dict[int, float] | None = None) -> list[ObservedObject]:
     """Estimates for every labelled segment except the shelf's and the target's.
 
     ``target`` names the target's segments when the frame does not (by colour, on real
@@ -116,7 +117,8 @@ def estimate_objects(obs: Observation, config: Config, target: set[int] | None =
     of a noiseless frame; ``measured`` marks the pixels whose restored depth is measured, the
     only ones trusted to say how deep an object certainly reaches. ``rays_past`` False: the
     frame's rays beside and above an object do not bound its depth (a rectified frame's were
-    never cast: the camera that took it saw the object from elsewhere).
+    never cast: the camera that took it saw the object from elsewhere); ``backs`` then bound the
+    labels' backs as that camera saw them (:func:`staxbt.perception.rectify.seen_backs`).
     """
     skip = {SHELF_LABEL} | (target or set())
     if obs.target_label is not None:
@@ -134,7 +136,8 @@ def estimate_objects(obs: Observation, config: Config, target: set[int] | None =
         raw[label] = _Segment(label, rows, cols, d, points,
                               None if measured is None else measured[rows, cols])
     fitted = shapes or {}
-    fits = {label: _fit(s, obs, config, fitted.get(label), rays_past)
+    backs = backs or {}
+    fits = {label: _fit(s, obs, config, fitted.get(label), rays_past, backs.get(label))
             for label, s in raw.items()}
     return _with_supports(fits, raw, obs, config)
 
@@ -188,7 +191,7 @@ def _occluded(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
 
 
 def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = None,
-         rays_past: bool = True) -> _Fit:
+         rays_past: bool = True, back_from_above: float | None = None) -> _Fit:
     cam, oc, pc = obs.camera, config.objects, config.perception
     flat, level, grow = pc.plane_tolerance, pc.level_tolerance, pc.size_margin
     margin = pc.occlusion_margin + (pc.restored_occlusion if _restored(config) else 0.0)
@@ -242,7 +245,7 @@ def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = Non
     # A restored top may sit a little high; the rays over it then bound the back too tight.
     back_bound = max(_back_from_top(s, on_top, z_max - _noise_slack(config), x_lo, x_hi, obs),
                      _back_from_side(s, on_top, x_lo, x_hi, y_max, obs, flat)) \
-        if rays_past else -np.inf
+        if rays_past else (-np.inf if back_from_above is None else back_from_above)
     depth_known = back_bound > -np.inf
     in_back = min(back_seen, y_max - d_min) if front_known else back_seen
     # The true front is at or before y_max, so the back is at most d_max behind y_max.

@@ -37,6 +37,7 @@ TOP_BAND = 0.004  # m: how far below a segment's top its points count as its top
 EDGE_STEP = 0.012  # m: a neighbour this much nearer is another surface
 NEAR_PX = 3  # the occupancy's conservative neighbourhood (pixels each way)
 GAP_PX = 2  # a hole this many pixels from a sample is looked up in the source image
+_TOP_PIXELS = 8  # a top face seen in fewer pixels bounds nothing
 _ROUNDS = 6  # rounds of label spreading into holes (pixels from a measured neighbour)
 _FOUR = ((0, 1), (0, -1), (1, 0), (-1, 0))  # 4-neighbour offsets (rows, columns)
 
@@ -106,6 +107,86 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     depth_out = depth_out.reshape(shape)
     labels = _spread_labels(labels.reshape(shape), depth_out, have.reshape(shape))
     return Observation(rgb.reshape(*shape, 3), depth_out.astype(np.float32), labels, view)
+
+
+def seen_backs(obs: Observation, segmentation: np.ndarray,
+               sensor: SensorConfig | None = None) -> dict[int, float]:
+    """Per segment label: how far forward (shelf y) a box of that segment certainly ends, where
+    ``obs``'s camera saw rays pass beyond its top face.
+
+    A camera looking down at the shelf sees a top face whole. The ray of the pixel beyond the
+    face's far edge that hits something farther passed over the object, so the object ends in
+    front of where that ray crosses the top's height (the height at its lowest: the median of
+    the face's points less its error); three columns must say so, and the median of them is
+    the bound (a stray column is left out). The level view a frame is rectified into cannot
+    say this: its rays past an object were never cast."""
+    z = depth_metres(obs.depth)
+    measured = np.isfinite(z) & (z > 0)
+    points = obs.camera.unproject(np.where(measured, z, 0.0))
+    flat = _horizontal(points) & measured & (segmentation > 0)
+    sigma = axial_sigma(sensor, np.nan_to_num(z, nan=1.0)) if sensor is not None \
+        else np.full(z.shape, 1e-4)
+    rays = tuple(np.broadcast_to(a, z.shape) for a in obs.camera.directions())
+    backs: dict[int, float] = {}
+    for label in np.unique(segmentation[flat]):
+        own = segmentation == label
+        face, low = _top_face(points[..., 2], flat & own, sigma)
+        if face is None:
+            continue
+        back = _back_beyond(points, z, measured, face, own, sigma, rays, obs.camera.position,
+                            low)
+        if back is not None:
+            backs[int(label)] = back
+    return backs
+
+
+def _top_face(height: np.ndarray, flat: np.ndarray,
+              sigma: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """One segment's top face (its level points near its highest) and the lowest its height
+    may be; None when too few points show one."""
+    zs = height[flat]
+    if len(zs) < _TOP_PIXELS:
+        return None, 0.0
+    s = float(np.median(sigma[flat]))
+    # A stray or two may stick out above the face.
+    top = float(np.median(zs[zs > np.sort(zs)[-min(5, len(zs))] - 6 * s - 1e-3]))
+    face = flat & (np.abs(height - top) < 3 * s + 1e-3)
+    if face.sum() < _TOP_PIXELS:
+        return None, 0.0
+    return face, top - 1e-3 - 3 * s / np.sqrt(face.sum())
+
+
+def _back_beyond(points: np.ndarray, z: np.ndarray, measured: np.ndarray, face: np.ndarray,
+                 own: np.ndarray, sigma: np.ndarray, rays: tuple[np.ndarray, ...],
+                 position: np.ndarray, low: float) -> float | None:
+    """The bound on the back from the rays just beyond the top ``face``'s far edge."""
+    h, w = face.shape
+    first_face, first = np.full(w, h), np.full(w, h)
+    rows, cols = np.nonzero(face)
+    np.minimum.at(first_face, cols, rows)
+    rows, cols = np.nonzero(own)
+    np.minimum.at(first, cols, rows)
+    # Where the segment's first row is the face's, its far edge is the top face's.
+    cols = np.flatnonzero((first_face < h) & (first > 1) & (first_face - first <= 2))
+    x_face = points[..., 0][face]
+    found = []
+    for up in (1, 2):  # the pixel just beyond may have no return: then the next one
+        beyond = first[cols] - up
+        dx, dy, dz = (a[beyond, cols] for a in rays)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (low - position[2]) / dz
+            x_at = position[0] + dx * t
+            past = (dz < 0) & (t > 0) & measured[beyond, cols] & ~own[beyond, cols] \
+                & (z[beyond, cols] > t + 3 * sigma[beyond, cols] + 1e-3) \
+                & (x_at >= x_face.min()) & (x_at <= x_face.max())
+        found.append((np.where(past, position[1] + dy * t, np.nan), ~measured[beyond, cols]))
+    (near, missing), (far, _) = found
+    y_at = np.where(np.isfinite(near), near, np.where(missing, far, np.nan))
+    y_at = y_at[np.isfinite(y_at)]
+    # A box's far edge is straight (prisms stand square to the shelf): every column bounds
+    # all of it, and the median leaves a stray column out. A cylinder's is round, so the
+    # bound is a box's only; perception takes it for the segments it fits as cuboids.
+    return float(np.median(y_at)) if len(y_at) >= 3 else None
 
 
 def _horizontal(points: np.ndarray, step: int = 2) -> np.ndarray:
