@@ -29,7 +29,7 @@ import numpy as np
 
 from staxbt.config import Config
 from staxbt.render.camera import Camera
-from staxbt.render.observation import Observation, segments
+from staxbt.render.observation import Observation, segments, stable_order
 from staxbt.render.renderer import SHELF_LABEL, shelf_background
 from staxbt.render.sensor import axial_sigma, depth_metres
 
@@ -195,7 +195,7 @@ def _lower_medians(seg: np.ndarray, depth: np.ndarray) -> np.ndarray:
     flat = np.flatnonzero((seg != SHELF_LABEL) & np.isfinite(depth))  # raster order
     width = seg.shape[1]
     key = seg.ravel()[flat].astype(np.int64) * width + flat % width
-    order = np.argsort(key, kind="stable")  # each (segment, column) top to bottom
+    order = stable_order(key)  # each (segment, column) top to bottom
     keys = key[order]
     start = _starts(keys)
     count = np.diff(np.append(start, len(keys)))

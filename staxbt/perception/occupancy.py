@@ -35,6 +35,7 @@ from staxbt.world.geometry import Prism
 _EPS = 1e-5  # m: ties between observed and target depth count as hidden (exact frames)
 _COLLAPSE_SLACK = 2  # pixels around a visible target that may belong to it
 _COVERAGE = 0.95  # an explaining pose covers this share of the best pose's target pixels
+_TOUCH = 1e-6  # m: surfaces this close touch without interpenetrating
 
 
 @dataclass(frozen=True)
@@ -140,6 +141,10 @@ class OccupancyModel:
         self._rows = {r: np.maximum(b["sil1"] - b["sil0"] + 1, 0).astype(np.float64)
                       for r, b in self.bands.items()}  # silhouette pixels per entry
         e = self.entries
+        width = camera.width
+        self._flat = {r: (b["front"] * width + e.col, b["top0"] * width + e.col,
+                          b["top0"] <= b["top1"]) for r, b in self.bands.items()}
+        self._d_in_eps = e.d_in + self.eps_depth
         self._pose_start = np.searchsorted(e.pose, np.arange(len(self._gx) + 1))
         self._by_col = np.argsort(e.col, kind="stable")
         self._col_start = np.searchsorted(e.col[self._by_col], np.arange(camera.width + 1))
@@ -200,9 +205,10 @@ class OccupancyModel:
         collapses the distribution onto the poses that explain them.
         """
         view = self.view(depth, target_mask)
+        footprints = [self._footprint_hits(self._gx, self._gy, p) for p in obstacles]
         out = {}
         for ratio in self.heights:
-            t = self.tables(ratio, view, obstacles)
+            t = self.tables(ratio, view, obstacles, footprints)
             out[ratio] = Occupancy(ratio, t.p1d, t.possible.reshape(self.grid_shape),
                                    view.collapse, t, view,
                                    partial(self._splat, self.bands[ratio], t.possible))
@@ -228,15 +234,22 @@ class OccupancyModel:
         below = {r: _next_row_below(z_obs, h - self.eps_height) for r, h in self.heights.items()}
         return DepthView(depth, _suffix_max(depth), z_obs, below, target_mask, grown)
 
-    def tables(self, ratio: float, view: DepthView, obstacles: list[Prism]) -> Tables:
-        """The occupancy of ``view`` for one aspect ratio, from scratch."""
+    def tables(self, ratio: float, view: DepthView, obstacles: list[Prism],
+               footprints: list[np.ndarray] | None = None) -> Tables:
+        """The occupancy of ``view`` for one aspect ratio, from scratch; ``footprints``: each
+        obstacle's :meth:`_footprint_hits` on the grid, when the caller has them."""
         e, b = self.entries, self.bands[ratio]
         n_poses = len(self.xs) * len(self.ys)
-        seen = _seen_entries(e.col, e.d_in, b, view.suffix_max, view.below[ratio],
-                             slice(None), self.eps_depth)
+        front, top0, has_top = self._flat[ratio]
+        # Flat gathers from precomputed indices: the same test as _seen_entries, for all.
+        seen = view.suffix_max.ravel()[front] > self._d_in_eps
+        seen |= has_top & (view.below[ratio].ravel()[top0] <= b["top1"])
         bad = np.bincount(e.pose, weights=seen, minlength=n_poses).astype(np.int64)
-        hits = sum((self._collides(self._gx, self._gy, self.heights[ratio], [p]).astype(
-            np.int64) for p in obstacles), np.zeros(n_poses, np.int64))
+        if footprints is None:
+            footprints = [self._footprint_hits(self._gx, self._gy, p) for p in obstacles]
+        h = self.heights[ratio]
+        hits = sum((f.astype(np.int64) for p, f in zip(obstacles, footprints, strict=True)
+                    if _overlaps_height(p, h)), np.zeros(n_poses, np.int64))
         explains = (self._explains(b, view.target_mask, n_poses) if view.target_mask is not None
                     else np.ones(n_poses, bool))
         possible = (bad == 0) & (hits == 0) & explains
@@ -309,18 +322,20 @@ class OccupancyModel:
                   obstacles: list[Prism]) -> np.ndarray:
         """Poses whose target box would interpenetrate an observed object."""
         hit = np.zeros(gx.shape, bool)
-        hw, hd, tol = self.width / 2, self.depth / 2, 1e-6
         for p in obstacles:
-            if p.z0 >= h - tol or p.z1 <= tol:
-                continue
-            cx, cy = p.centre
-            ex = np.abs(gx - cx) - hw
-            ey = np.abs(gy - cy) - hd
-            if p.circle:
-                hit |= np.hypot(np.maximum(ex, 0), np.maximum(ey, 0)) < p.radius - tol
-            else:
-                hit |= (ex < (p.x1 - p.x0) / 2 - tol) & (ey < (p.y1 - p.y0) / 2 - tol)
+            if _overlaps_height(p, h):
+                hit |= self._footprint_hits(gx, gy, p)
         return hit
+
+    def _footprint_hits(self, gx: np.ndarray, gy: np.ndarray, p: Prism) -> np.ndarray:
+        """Poses whose target footprint would overlap the obstacle's (heights aside)."""
+        hw, hd, tol = self.width / 2, self.depth / 2, _TOUCH
+        cx, cy = p.centre
+        ex = np.abs(gx - cx) - hw
+        ey = np.abs(gy - cy) - hd
+        if p.circle:
+            return np.hypot(np.maximum(ex, 0), np.maximum(ey, 0)) < p.radius - tol
+        return (ex < (p.x1 - p.x0) / 2 - tol) & (ey < (p.y1 - p.y0) / 2 - tol)
 
     def _explains(self, b: dict[str, np.ndarray], mask: np.ndarray, n_poses: int) -> np.ndarray:
         """Poses whose silhouette covers (nearly) as many visible target pixels as the best."""
@@ -350,6 +365,11 @@ class OccupancyModel:
         b, e = self.bands[ratio], self.entries
         n = np.maximum(b["sil1"] - b["sil0"] + 1, 0)
         return np.bincount(e.pose, weights=n, minlength=len(self.xs) * len(self.ys))
+
+
+def _overlaps_height(p: Prism, h: float) -> bool:
+    """Whether an obstacle reaches into the heights of a target h tall."""
+    return not (p.z0 >= h - _TOUCH or p.z1 <= _TOUCH)
 
 
 def _seen(e: _Entries, b: dict[str, np.ndarray], suffix_max: np.ndarray, z_obs: np.ndarray,

@@ -24,9 +24,9 @@ from dataclasses import replace
 
 import cv2
 import numpy as np
+from scipy.ndimage import find_objects
 
 from staxbt.config import SensorConfig
-from staxbt.perception.pixels import shifted
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
 from staxbt.render.sensor import axial_sigma, depth_metres
@@ -86,24 +86,25 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     have = src >= 0
     shape = (view.height, view.width)
     depth_out = np.full(view.height * view.width, np.nan)
-    chosen = points.reshape(-1, 3)[src[have]]
+    picked = src[have]
+    chosen = np.take(points.reshape(-1, 3), picked, axis=0)
     _, _, d = view.project(chosen)
     # On a top face the view's ray is what must meet the face's height: the chosen point is
     # up to half a pixel off it, which on a face seen at a grazing angle is centimetres of
     # depth and, read back along the ray, millimetres of height.
     rows = np.flatnonzero(have) // view.width
-    slope = view.row_slope(rows)
-    flat = _horizontal(points).ravel()[src[have]] & (slope < -1e-3)
+    slope = view.ray_slopes()[1][rows]
+    flat = _horizontal(points).ravel()[picked] & (slope < -1e-3)
     with np.errstate(divide="ignore", invalid="ignore"):
         along = (chosen[:, 2] - view.position[2]) / slope
     d = np.where(flat & (along > 0), along, d)
     # A borrowed depth only places a pixel's colour and label; the view gets no depth there.
-    depth_out[have] = np.where(measured.ravel()[src[have]], d, np.nan)
+    depth_out[have] = np.where(measured.ravel()[picked], d, np.nan)
     labels = np.zeros(view.height * view.width, np.int32)
-    labels[have] = segmentation.ravel()[src[have]]
+    labels[have] = segmentation.ravel()[picked]
     rgb = np.zeros((view.height * view.width, 3), np.uint8)
     if obs.rgb is not None:
-        rgb[have] = obs.rgb.reshape(-1, 3)[src[have]]
+        rgb[have] = np.take(obs.rgb.reshape(-1, 3), picked, axis=0)
     depth_out = depth_out.reshape(shape)
     labels = _spread_labels(labels.reshape(shape), depth_out, have.reshape(shape))
     return Observation(rgb.reshape(*shape, 3), depth_out.astype(np.float32), labels, view)
@@ -127,14 +128,18 @@ def seen_backs(obs: Observation, segmentation: np.ndarray,
     sigma = axial_sigma(sensor, np.nan_to_num(z, nan=1.0)) if sensor is not None \
         else np.full(z.shape, 1e-4)
     rays = tuple(np.broadcast_to(a, z.shape) for a in obs.camera.directions())
+    boxes = find_objects(segmentation)
     backs: dict[int, float] = {}
     for label in np.unique(segmentation[flat]):
-        own = segmentation == label
-        face, low = _top_face(points[..., 2], flat & own, sigma)
+        rows, cols = boxes[label - 1]
+        # The segment's box and the two rows above it: all that the bound looks at.
+        box = (slice(max(rows.start - 2, 0), rows.stop), cols)
+        own = segmentation[box] == label
+        face, low = _top_face(points[box][..., 2], flat[box] & own, sigma[box])
         if face is None:
             continue
-        back = _back_beyond(points, z, measured, face, own, sigma, rays, obs.camera.position,
-                            low)
+        back = _back_beyond(points[box], z[box], measured[box], face, own, sigma[box],
+                            tuple(a[box] for a in rays), obs.camera.position, low)
         if back is not None:
             backs[int(label)] = back
     return backs
@@ -193,10 +198,11 @@ def _horizontal(points: np.ndarray, step: int = 2) -> np.ndarray:
     """Points on a horizontal face: their height changes less along the image's columns
     (``step`` rows each way, a baseline the sensor's noise does not swamp) than their
     place on the floor does."""
-    d = np.roll(points, -step, axis=0) - np.roll(points, step, axis=0)
+    # Row r: points[r + step] - points[r - step], channel by channel (contiguous results).
+    dx, dy, dz = (points[2 * step:, :, k] - points[:-2 * step, :, k] for k in range(3))
+    flat = np.zeros(points.shape[:2], bool)
     with np.errstate(invalid="ignore"):
-        flat = np.abs(d[..., 2]) < 0.5 * np.hypot(d[..., 0], d[..., 1])
-    flat[:step], flat[-step:] = False, False
+        flat[step:-step] = np.abs(dz) < 0.5 * np.hypot(dx, dy)
     return flat
 
 
@@ -209,7 +215,8 @@ def _faces_away(points: np.ndarray, valid: np.ndarray, segmentation: np.ndarray,
     front of what stands on it."""
     labels = np.where(valid, segmentation, 0).ravel()
     z = points[..., 2].ravel()
-    order = np.lexsort((-z, labels))  # per label, highest first
+    # Per label, highest first: one sort of a combined key (heights are within +-50 m).
+    order = np.argsort(labels * 100.0 - np.where(np.isfinite(z), z, -50.0))
     sorted_labels = labels[order]
     starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
     counts = np.diff(np.r_[starts, len(order)])
@@ -234,16 +241,43 @@ def _without_strays(z: np.ndarray, segmentation: np.ndarray,
     own image only blurs the edge but, drawn as a 3-D point into another view, puts the
     object's label on its neighbour's surface (below a stacked object's bottom, hiding the
     contact it stands on)."""
-    stack = [np.where(shifted(segmentation, dr, dc, -1) == segmentation,
-                      shifted(z, dr, dc, np.nan), np.nan)
-             for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
-    around = np.sort(np.stack(stack), axis=0)  # NaN (no such neighbour) sorts last
+    h, w = z.shape
+    # Only an object's readings can be strays: their neighbours are gathered from padded
+    # images, where a neighbour of another segment, without depth or off the image reads inf
+    # (it sorts last).
+    at = np.flatnonzero((segmentation > 0).ravel() & np.isfinite(z).ravel())
+    r, c = np.divmod(at, w)
+    z_pad = np.pad(np.where(np.isnan(z), np.inf, z), 1, constant_values=np.inf).ravel()
+    seg_pad = np.pad(segmentation, 1, constant_values=-1).ravel()
+    own = segmentation.ravel()[at]
+    neighbours = []
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if (dr, dc) != (0, 0):
+                nb = (r + 1 + dr) * (w + 2) + c + 1 + dc
+                neighbours.append(np.where(seg_pad[nb] == own, z_pad[nb], np.inf))
+    around = _sorted_eight(neighbours)
     count = np.isfinite(around).sum(axis=0)
     middle = np.take_along_axis(around, np.maximum(count - 1, 0)[None] // 2, axis=0)[0]
-    with np.errstate(invalid="ignore"):
-        tol = np.maximum(STRAY, 3.0 * axial_sigma(sensor, np.nan_to_num(z, nan=1.0)))
-        stray = (segmentation > 0) & (count > 0) & (np.abs(z - middle) > tol)
-    return np.where(stray, np.nan, z)
+    value = z.ravel()[at]
+    tol = np.maximum(STRAY, 3.0 * axial_sigma(sensor, value))
+    out = z.copy().ravel()
+    out[at[(count > 0) & (np.abs(value - middle) > tol)]] = np.nan
+    return out.reshape(h, w)
+
+
+# An optimal sorting network of eight inputs (19 compare-exchanges in 6 layers).
+_NETWORK_8 = ((0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7), (0, 1), (2, 3),
+              (4, 5), (6, 7), (2, 4), (3, 5), (1, 4), (3, 6), (1, 2), (3, 4), (5, 6))
+
+
+def _sorted_eight(images: list[np.ndarray]) -> np.ndarray:
+    """Eight arrays sorted element by element (8, ...), by a sorting network: whole-array
+    minima and maxima, many times faster than ``np.sort`` over an axis of eight."""
+    out = list(images)
+    for i, j in _NETWORK_8:
+        out[i], out[j] = np.minimum(out[i], out[j]), np.maximum(out[i], out[j])
+    return np.stack(out)
 
 
 def _borrowed_depth(z: np.ndarray, segmentation: np.ndarray, rounds: int = 2) -> np.ndarray:
@@ -251,18 +285,27 @@ def _borrowed_depth(z: np.ndarray, segmentation: np.ndarray, rounds: int = 2) ->
     the same segment, so their colour and label reach the view too (the target's edge pixels
     are its visibility); a nearest neighbour's depth, one pixel inwards per round. Only a
     place to draw them: the view gets no depth from them."""
+    h, w = z.shape
+    flat_seg = segmentation.ravel()
+    z = z.ravel().copy()
+    todo = np.flatnonzero(np.isnan(z) & (flat_seg > 0))
     for _ in range(rounds):
-        todo = np.isnan(z) & (segmentation > 0)
-        if not todo.any():
+        if not len(todo):
             break
-        got = np.full(z.shape, np.nan)
+        # A neighbour of another segment (or none) lends nothing: it reads inf.
+        own = np.where(np.isnan(z), np.inf, z)
+        r, c = np.divmod(todo, w)
+        got = np.full(len(todo), np.inf)
         for dr, dc in _FOUR:
-            near = np.where(shifted(segmentation, dr, dc, -1) == segmentation,
-                            shifted(z, dr, dc, np.nan), np.nan)
-            with np.errstate(invalid="ignore"):
-                got = np.where(np.isnan(got) | (near < got), near, got)
-        z = np.where(todo & ~np.isnan(got), got, z)
-    return z
+            rr, cc = r + dr, c + dc
+            ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            nb = np.where(ok, rr * w + cc, 0)
+            got = np.minimum(got, np.where(ok & (flat_seg[nb] == flat_seg[todo]), own[nb],
+                                           np.inf))
+        lent = np.isfinite(got)
+        z[todo[lent]] = got[lent]
+        todo = todo[~lent]
+    return z.reshape(h, w)
 
 
 def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
@@ -276,19 +319,23 @@ def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
     u, v, d = u[inside], v[inside], d[inside]
     col, row = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
     pixel = row * view.width + col
-    by_depth = np.lexsort((d, pixel))
-    starts = np.flatnonzero(np.r_[True, pixel[by_depth][1:] != pixel[by_depth][:-1]])
-    nearest = np.full(view.height * view.width, np.inf)
-    nearest[pixel[by_depth][starts]] = d[by_depth][starts]
-    keep = d <= nearest[pixel] + EDGE_STEP
-    off = (u - col - 0.5) ** 2 + (v - row - 0.5) ** 2
-    order = np.flatnonzero(keep)[np.lexsort((off[keep], pixel[keep]))]
-    pixel_k, first = np.unique(pixel[order], return_index=True)
-    chosen = order[first]
-    depth = np.full(view.height * view.width, np.nan)
-    src = np.full(view.height * view.width, -1)
-    depth[pixel_k] = d[chosen]
-    src[pixel_k] = inside[chosen]
+    size = view.height * view.width
+    # Unbuffered per-pixel minima (ufunc.at), not sorts: a sort of the frame's points is
+    # most of the rectification's time.
+    nearest = np.full(size, np.inf)
+    np.minimum.at(nearest, pixel, d)
+    keep = np.flatnonzero(d <= nearest[pixel] + EDGE_STEP)
+    off = (u[keep] - col[keep] - 0.5) ** 2 + (v[keep] - row[keep] - 0.5) ** 2
+    least = np.full(size, np.inf)
+    np.minimum.at(least, pixel[keep], off)
+    best = keep[off == least[pixel[keep]]]
+    chosen = np.full(size, len(d))
+    np.minimum.at(chosen, pixel[best], best)  # a tie goes to the first point
+    landed = chosen < len(d)
+    depth = np.full(size, np.nan)
+    src = np.full(size, -1)
+    depth[landed] = d[chosen[landed]]
+    src[landed] = inside[chosen[landed]]
     return depth, src
 
 
@@ -305,7 +352,9 @@ def _fill_from_source(depth: np.ndarray, src: np.ndarray, usable: np.ndarray, po
     if not len(todo):
         return src
     rows, cols = np.divmod(todo, view.width)
-    ray = view.unproject(np.ones(shape))[rows, cols] - view.position
+    # Each pixel's ray at unit depth, as the unprojection of a depth of 1 minus the centre.
+    ray = np.stack([(c + np.broadcast_to(d, shape)[rows, cols]) - c
+                    for c, d in zip(view.position, view.directions(), strict=True)], axis=-1)
     p = np.asarray(view.position) + ray * guess.ravel()[todo][:, None]
     u, v, d = camera.project(p)
     ok = (d > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
@@ -337,23 +386,37 @@ def _spread_labels(labels: np.ndarray, depth: np.ndarray, drawn: np.ndarray) -> 
     seen is not taken for a line of sight past it). Their depth stays unknown, for depth
     restoration to draw from that segment's surfaces, and perception's certain (inner)
     extents rest on measured pixels only."""
-    known = drawn  # a pixel some point was drawn into keeps that point's label
-    near = np.where(~np.isnan(depth), depth, np.inf)
+    h, w = labels.shape
+    out = labels.ravel().copy()
+    known = drawn.ravel().copy()  # a pixel some point was drawn into keeps that point's label
+    near = np.where(np.isnan(depth), np.inf, depth).ravel()
+    todo = np.flatnonzero(~known)  # the holes only: a few of the view's pixels
     for _ in range(_ROUNDS):
-        todo = ~known
-        if not todo.any():
+        if not len(todo):
             break
-        best = np.full(labels.shape, np.inf)
-        pick, got = labels.copy(), np.zeros(labels.shape, bool)
-        for dr, dc in _FOUR:
-            nk = shifted(known, dr, dc, False)
-            nd = shifted(near, dr, dc, np.inf)
-            nl = shifted(labels, dr, dc, 0)
-            better = todo & nk & (nd < best)
-            best = np.where(better, nd, best)
-            pick = np.where(better, nl, pick)
-            got |= better
-        labels = pick
-        near = np.where(got, best, near)
-        known = known | got
-    return labels
+        best, pick = _nearest_neighbour(todo, h, w, np.where(known, near, np.inf), out)
+        got = np.isfinite(best)
+        # Assigned after the round, so a round spreads one pixel outwards.
+        out[todo] = pick
+        near[todo[got]] = best[got]
+        known[todo[got]] = True
+        todo = todo[~got]
+    return out.reshape(h, w)
+
+
+def _nearest_neighbour(todo: np.ndarray, h: int, w: int, near: np.ndarray,
+                       labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For flat pixels ``todo``: the least ``near`` of their 4-neighbours (inf: none finite)
+    and that neighbour's label (their own where none)."""
+    r, c = np.divmod(todo, w)
+    best = np.full(len(todo), np.inf)
+    pick = labels[todo].copy()
+    for dr, dc in _FOUR:
+        rr, cc = r + dr, c + dc
+        ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+        nb = np.where(ok, rr * w + cc, 0)
+        nd = np.where(ok, near[nb], np.inf)
+        better = nd < best
+        best = np.where(better, nd, best)
+        pick = np.where(better, labels[nb], pick)
+    return best, pick

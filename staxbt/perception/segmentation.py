@@ -29,9 +29,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from staxbt.config import Config
-from staxbt.perception.pixels import label_means
+from staxbt.perception.pixels import channel_norm, label_means, planes_of
 from staxbt.render.camera import Camera
-from staxbt.render.observation import segments
+from staxbt.render.observation import segments, stable_order
 from staxbt.render.sensor import axial_sigma, depth_metres
 
 # Chromaticity distance (L2 over r, g, b shares) under which two neighbours share a colour:
@@ -57,10 +57,11 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, config: Config) 
     smooth_right, smooth_down = _continuous(z, valid, sigma, 1), _continuous(z, valid, sigma, 0)
     right, down = _links(chroma, candidate, smooth_right, smooth_down)
     labels = _components(candidate, right, down)
-    labels = _absorb_specks(labels, z, chroma)
-    labels = _merge_regions(labels, chroma, smooth_right, smooth_down)
+    planes = planes_of(chroma)  # once: every per-segment mean colour reads them
+    labels = _absorb_specks(labels, z, chroma, planes)
+    labels = _merge_regions(labels, planes, smooth_right, smooth_down)
     labels = _split_stacks(labels, points)
-    labels = _join_pieces(labels, chroma, points, config)
+    labels = _join_pieces(labels, planes, points, config)
     return _renumber(labels)
 
 
@@ -75,7 +76,7 @@ def _shelf_pixels(points: np.ndarray, valid: np.ndarray, sigma: np.ndarray, chro
                   config: Config) -> np.ndarray:
     shelf_cfg = config.shelf
     colour = np.asarray(shelf_cfg.color, np.float32)
-    shelf_like = np.linalg.norm(chroma - colour / (colour.sum() + 1.0), axis=-1) < SHELF_CHROMA
+    shelf_like = channel_norm(chroma - colour / (colour.sum() + 1.0)) < SHELF_CHROMA
     band = np.maximum(PLANE_BAND, 3.0 * sigma)
     x, y, h = points[..., 0], points[..., 1], points[..., 2]
     half_w, half_d = shelf_cfg.width / 2, shelf_cfg.depth / 2
@@ -96,16 +97,16 @@ def _links(chroma: np.ndarray, candidate: np.ndarray, smooth_right: np.ndarray,
     for axis, smooth in ((1, smooth_right), (0, smooth_down)):
         a, b = _pairs(candidate, axis)
         ca, cb = _pairs(chroma, axis)
-        out.append(a & b & smooth & (np.linalg.norm(ca - cb, axis=-1) < CHROMA_LINK))
+        out.append(a & b & smooth & (channel_norm(ca - cb) < CHROMA_LINK))
     return out[0], out[1]
 
 
-def _merge_regions(labels: np.ndarray, chroma: np.ndarray, smooth_right: np.ndarray,
+def _merge_regions(labels: np.ndarray, planes: np.ndarray, smooth_right: np.ndarray,
                    smooth_down: np.ndarray) -> np.ndarray:
     """Join neighbouring regions whose mean chromaticities agree (means are far less noisy
     than pixels) along a boundary that is mostly continuous in depth."""
     n = int(labels.max()) + 1
-    mean = label_means(labels, chroma, n)
+    mean = label_means(labels, planes, n)
     keys, smooth = [], []
     for axis, ok in ((1, smooth_right), (0, smooth_down)):
         a, b = _pairs(labels, axis)
@@ -156,15 +157,16 @@ def _continuous(z: np.ndarray, valid: np.ndarray, sigma: np.ndarray, axis: int) 
 
 
 def _components(candidate: np.ndarray, right: np.ndarray, down: np.ndarray) -> np.ndarray:
+    """Components of the link graph, labelled 1..K (0: not a candidate). The graph is drawn as
+    an image of twice the resolution, pixels at even places and links between them, whose
+    4-connected components OpenCV labels in one pass (no sparse graph to build and sort)."""
     h, w = candidate.shape
-    index = np.arange(h * w).reshape(h, w)
-    rows = np.concatenate([index[:, :-1][right], index[:-1][down]])
-    cols = np.concatenate([index[:, 1:][right], index[1:][down]])
-    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(h * w, h * w))
-    _, comp = connected_components(graph, directed=False)
-    labels = comp.reshape(h, w) + 1
-    labels[~candidate] = 0
-    return labels
+    grid = np.zeros((2 * h - 1, 2 * w - 1), np.uint8)
+    grid[::2, ::2] = candidate
+    grid[::2, 1::2] = right  # a link joins two candidates only
+    grid[1::2, ::2] = down
+    _, labels = cv2.connectedComponents(grid, connectivity=4, ltype=cv2.CV_32S)
+    return labels[::2, ::2].copy()
 
 
 def _split_stacks(labels: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -174,7 +176,7 @@ def _split_stacks(labels: np.ndarray, points: np.ndarray) -> np.ndarray:
     flat = labels.ravel()
     z = points[..., 2].ravel()
     xy = points[..., :2].reshape(-1, 2)
-    order = np.argsort(flat, kind="stable")
+    order = stable_order(flat)
     bounds = np.flatnonzero(np.diff(flat[order])) + 1
     fresh = int(flat.max()) + 1
     queue = [chunk for chunk in np.split(order, bounds) if flat[chunk[0]] > 0]
@@ -213,9 +215,10 @@ def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
         below, above = k < b, k > b + 1
         if below.sum() < STACK_LAYER or above.sum() < STACK_LAYER:
             continue
-        lo_b, hi_b = np.percentile(xy[below, 0], (5, 95))
-        lo_a, hi_a = np.percentile(xy[above, 0], (5, 95))
-        front_b, front_a = np.percentile(xy[below, 1], 95), np.percentile(xy[above, 1], 95)
+        lo_b, hi_b = _percentiles(xy[below, 0], (5, 95))
+        lo_a, hi_a = _percentiles(xy[above, 0], (5, 95))
+        (front_b,) = _percentiles(xy[below, 1], (95,))
+        (front_a,) = _percentiles(xy[above, 1], (95,))
         narrower = (lo_a - lo_b >= STACK_STEP and hi_b - hi_a >= -STACK_STEP / 2) or \
                    (hi_b - hi_a >= STACK_STEP and lo_a - lo_b >= -STACK_STEP / 2)
         if narrower or (front_b - front_a >= STACK_STEP and lo_a >= lo_b - STACK_STEP / 2
@@ -224,11 +227,24 @@ def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
     return None
 
 
+def _percentiles(values: np.ndarray, qs: tuple[float, ...]) -> np.ndarray:
+    """``np.percentile(values, qs)`` (its linear method, to the bit) without its overhead,
+    which is most of the stack test's time: a sort and numpy's own interpolation."""
+    ordered = np.sort(values)
+    virtual = (len(ordered) - 1) * np.true_divide(np.asarray(qs, float), 100)
+    below = np.floor(virtual)
+    gamma = virtual - below
+    lo = below.astype(np.int64)
+    a, b = ordered[lo], ordered[np.minimum(lo + 1, len(ordered) - 1)]
+    diff = b - a
+    return np.where(gamma >= 0.5, b - diff * (1 - gamma), a + diff * gamma)
+
+
 PIECE_CHROMA = 0.012  # two pieces this close in mean chromaticity may be one object
 PIECE_FRONT = 0.01  # m: and their fronts this close
 
 
-def _join_pieces(labels: np.ndarray, chroma: np.ndarray, points: np.ndarray,
+def _join_pieces(labels: np.ndarray, planes: np.ndarray, points: np.ndarray,
                  config: Config) -> np.ndarray:
     """Pieces of one object that a nearer one cuts apart joined again: segments that do
     not touch, of one colour, with fronts at one depth, heights that overlap and a joint
@@ -236,7 +252,7 @@ def _join_pieces(labels: np.ndarray, chroma: np.ndarray, points: np.ndarray,
     n = int(labels.max()) + 1
     if n <= 2:
         return labels
-    mean = label_means(labels, chroma, n)
+    mean = label_means(labels, planes, n)
     stats = {}
     measured = np.where(np.isfinite(points[..., 0]), labels, 0)
     for label, rows, cols in segments(measured):
@@ -269,14 +285,14 @@ def _percentile(ordered: np.ndarray, q: float) -> np.ndarray:
     return ordered[k] + (ordered[nxt] - ordered[k]) * (pos - k)
 
 
-def _absorb_specks(labels: np.ndarray, z: np.ndarray, chroma: np.ndarray,
+def _absorb_specks(labels: np.ndarray, z: np.ndarray, chroma: np.ndarray, planes: np.ndarray,
                    rounds: int = 8) -> np.ndarray:
     """Specks join a 4-neighbouring segment, round by round inwards: the one whose mean
     colour is nearest the speck pixel's, nearest in depth as well where both have depth."""
     n = int(labels.max()) + 1
     counts = np.bincount(labels.ravel(), minlength=n)
     speck = (counts[labels] < SMALLEST) & (labels > 0)
-    mean = label_means(np.where(speck, 0, labels), chroma, n)
+    mean = label_means(np.where(speck, 0, labels), planes, n)
     labels = np.where(speck, -1, labels)
     h, w = labels.shape
     flat_labels, flat_z = labels.ravel(), z.ravel()
@@ -293,7 +309,7 @@ def _absorb_specks(labels: np.ndarray, z: np.ndarray, chroma: np.ndarray,
             ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
             nb = np.where(ok, rr * w + cc, 0)
             nl = np.where(ok, flat_labels[nb], -1)
-            colour = np.linalg.norm(flat_chroma[todo] - mean[np.maximum(nl, 0)], axis=-1)
+            colour = channel_norm(flat_chroma[todo] - mean[np.maximum(nl, 0)])
             with np.errstate(invalid="ignore"):
                 gap = np.abs(flat_z[nb] - flat_z[todo]) / JUMP
             cost = colour / CHROMA_LINK + np.where(np.isfinite(gap), gap, 0.0)

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from staxbt.perception.objects import ObservedObject
+from staxbt.perception.pixels import planes_of
 from staxbt.perception.segmentation import match_instances
 
 CHROMA_SCALE = 0.01  # chromaticity distance worth one unit of cost
@@ -85,8 +86,7 @@ def segment_chroma(rgb: np.ndarray, segmentation: np.ndarray) -> dict[int, np.nd
     """Each label's mean chromaticity (r, g, b shares of its pixels' mean colour)."""
     flat = segmentation.ravel()
     n = int(flat.max()) + 1
-    sums = np.stack([np.bincount(flat, rgb[..., c].ravel().astype(np.float64), n)
-                     for c in range(3)], axis=1)
+    sums = np.stack([np.bincount(flat, plane, n) for plane in planes_of(rgb)], axis=1)
     return {label: sums[label] / max(sums[label].sum(), 1.0) for label in range(1, n)
             if sums[label].sum() > 0}
 

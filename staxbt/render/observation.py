@@ -57,8 +57,18 @@ def segments(segmentation: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.nda
     """Each label of a segmentation image with its pixels' rows and columns, the pixels in
     raster order (row by row, columns ascending), labels ascending."""
     flat = segmentation.ravel()
-    order = np.argsort(flat, kind="stable")
+    order = stable_order(flat)
     bounds = np.flatnonzero(np.diff(flat[order])) + 1
     for chunk in np.split(order, bounds):
         rows, cols = np.divmod(chunk, segmentation.shape[1])
         yield int(flat[chunk[0]]), rows, cols
+
+
+def stable_order(keys: np.ndarray) -> np.ndarray:
+    """``np.argsort(keys, kind="stable")`` of integer keys: ties in index order. Keys that
+    fit 16 bits are sorted as such, by numpy's radix sort: several times faster than its
+    merge sort of wider integers, on every frame's labels."""
+    if len(keys) and keys.min() >= 0 and keys.max() < 1 << 16:
+        keys = keys.astype(np.uint16)
+    return np.argsort(keys, kind="stable")
+
