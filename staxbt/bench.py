@@ -47,7 +47,7 @@ from staxbt.cli import (
     run_cli,
 )
 from staxbt.config import CAMERA_POSES, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Config
-from staxbt.episode import run_trial
+from staxbt.episode import EpisodeResult, run_trial
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
 from staxbt.world.generate import generate_scene, scene_seed
@@ -55,10 +55,13 @@ from staxbt.world.scene import Scene, load_scenes
 
 register_bad_input(PolicyError)
 
+# The physical outcomes of a step a robot made (robots.base.OUTCOME_STATUSES), one column each.
+PHYSICAL = ["knocked", "toppled", "suction_lost", "off_support"]
 COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps",
            "mean_decision_s", "failure_reason", "final_visibility", "refused_attempts",
            "max_decision_s", "true_success", "true_final_visibility", "wall_s",
-           "identity_switches"]
+           "identity_switches", "attempted_actions", "kinematic_failures", "blocked",
+           *PHYSICAL]
 
 PRESETS = {
     "table1": {"policies": "darss,baseline,oracle,mctsss:k=2,m=500",
@@ -152,7 +155,19 @@ def _run(job: Job) -> dict:
             else f"{result.true_final_visibility:.4f}",
             "wall_s": f"{time.perf_counter() - start:.3f}",
             "identity_switches": "" if result.identity_switches is None
-            else result.identity_switches}
+            else result.identity_switches, **accounting(result)}
+
+
+def accounting(result: EpisodeResult) -> dict[str, int]:
+    """How the episode's attempts ended: every ranked action tried (refused, unreachable or
+    made; a retry after a kinematic failure is a second attempt), the kinematic failures, the
+    steps blocked by something the plan did not contain (a push stopped short included), and
+    the steps of each physical outcome."""
+    statuses = [r.outcome.status for r in result.records]
+    return {"attempted_actions": sum(r.attempts for r in result.records),
+            "kinematic_failures": sum(r.kinematic_failures for r in result.records),
+            "blocked": sum(st in ("blocked", "stopped") for st in statuses),
+            **{k: statuses.count(k) for k in PHYSICAL}}
 
 
 # --- bookkeeping ------------------------------------------------------------------------------
@@ -179,7 +194,7 @@ def _drop_torn_line(path: Path) -> None:
 def _manifest(args: argparse.Namespace, config: Config) -> dict:
     digest = hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()
     return {"seed": args.seed, "scenes": str(args.scenes) if args.scenes else None,
-            "config_sha256": digest[:16]}
+            "config_sha256": digest[:16], "columns": len(COLUMNS)}
 
 
 def _check_manifest(out: Path, manifest: dict) -> None:

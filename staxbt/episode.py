@@ -31,7 +31,23 @@ class StepRecord:
     visibility: float  # after the step
     decision_s: float  # perception + ranking before the step
     ranked: int  # actions the policy ranked
-    infeasible: int  # ranked actions tried and refused before this one
+    tried: tuple[Outcome, ...] = ()  # what the attempts before this one ended in (not steps)
+
+    @property
+    def infeasible(self) -> int:
+        """Ranked actions tried and not executed before this one (refused or unreachable)."""
+        return len(self.tried)
+
+    @property
+    def attempts(self) -> int:
+        """Actions tried for this step, this one included; a retry is an attempt of its own."""
+        return sum(1 + _first_try_failed(o) for o in (*self.tried, self.outcome))
+
+    @property
+    def kinematic_failures(self) -> int:
+        """Attempts, this step's own included, that ended in a kinematic failure (a retry's
+        first try included)."""
+        return sum(o.kinematic + _first_try_failed(o) for o in (*self.tried, self.outcome))
 
 
 @dataclass
@@ -68,13 +84,14 @@ class EpisodeResult:
 
 
 def execute_first_feasible(robot: Robot, ranked: list[Action]) -> tuple[Action | None, Outcome,
-                                                                        int]:
-    """Try the ranked actions in order; return the one executed, its outcome, refusals.
+                                                                        tuple[Outcome, ...]]:
+    """Try the ranked actions in order; return the one executed, its outcome, and the
+    outcomes of the attempts that were not executed before it.
 
     The same recovery as the default tree (DESIGN.md §3): after a kinematic failure the arm is
     reset and the action tried once more; a second failure moves on to the next action.
     """
-    refused = 0
+    tried: list[Outcome] = []
     last = Outcome("refused", "the policy ranked no action")
     for action in ranked:
         outcome = robot.execute(action)
@@ -82,10 +99,15 @@ def execute_first_feasible(robot: Robot, ranked: list[Action]) -> tuple[Action |
             robot.reset_arm()
             outcome = replace(robot.execute(action), details=(("retried after", outcome.reason),))
         if outcome.executed:
-            return action, outcome, refused
-        refused += 1
+            return action, outcome, tuple(tried)
+        tried.append(outcome)
         last = outcome
-    return None, last, refused
+    return None, last, tuple(tried)
+
+
+def _first_try_failed(outcome: Outcome) -> int:
+    """1 when ``outcome`` is a retry after a kinematic failure."""
+    return int(any(key == "retried after" for key, _ in outcome.details))
 
 
 def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
@@ -109,7 +131,7 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         start = time.perf_counter()
         ranked = policy.rank(belief)
         decision = perceive_s + time.perf_counter() - start
-        action, outcome, refused = execute_first_feasible(robot, ranked)
+        action, outcome, tried = execute_first_feasible(robot, ranked)
         if action is None:
             result.failure_reason = (f"no feasible action among {len(ranked)} ranked"
                                      + (f" (last refusal: {outcome.reason})" if ranked else ""))
@@ -117,14 +139,14 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         start = time.perf_counter()
         blind = None
         try:
-            belief = perceive(robot.observe(), config, belief)
+            belief = perceive(robot.observe(), config, belief, felt=outcome.felt)
         except NoUsableDepthError as exc:
             blind = exc  # the step was made; what it did cannot be seen
         perceive_s = time.perf_counter() - start
         if audit is not None and blind is None:
             _check(audit, robot, belief, result)
         result.records.append(StepRecord(action, outcome, belief.visibility, decision,
-                                         len(ranked), refused))
+                                         len(ranked), tried))
         if blind is not None:
             result.failure_reason = str(blind)
             return _scored(robot, result, threshold)

@@ -1,4 +1,4 @@
-"""The first-order model: each move and each refusal on hand-built shelves."""
+"""The first-order model: each move, each blocked move and each refusal on hand-built shelves."""
 
 from __future__ import annotations
 
@@ -74,8 +74,8 @@ def test_rearrange_lifts_over_a_short_object_in_front():
     state = make_state([a, short])
     # Hanging 0.15 m below the cup, the box clears the 0.06 m one only with the cup above 0.21.
     too_low = run(state, _suction(state, "rearrange", "a", -0.25, -0.05, "floor", 0.18, 0.16))
-    assert too_low.status == "refused" and too_low.blocked_by == "short"
-    assert too_low.reason.startswith("pull out")
+    assert too_low.status == "blocked" and too_low.blocked_by == "short"
+    assert too_low.reason.startswith("pull out") and too_low.state is state  # put back
     ok = run(state, _suction(state, "rearrange", "a", -0.25, -0.05, "floor", 0.22, 0.16))
     assert ok.status == "done"
     assert ok.state.get("a").position == pytest.approx((-0.25, -0.15, 0.0))
@@ -95,12 +95,14 @@ def test_destack_to_the_floor_and_restack_onto_another_object():
     assert up.state.is_top("base") and not up.state.is_top("other")
 
 
-def test_grasp_refused_when_a_taller_object_blocks_the_tool():
+def test_grasp_blocked_when_a_taller_object_stands_in_the_tools_way():
     a = box("a", (0.08, 0.08, 0.08), (0.0, -0.1, 0.0))
     tall = box("tall", (0.1, 0.05, 0.2), (0.0, 0.1, 0.0))
     state = make_state([a, tall])
     result = run(state, _suction(state, "rearrange", "a", 0.2, 0, "floor", 0.45, 0.1))
-    assert result.status == "refused" and result.reason.startswith("grasp: collides with tall")
+    assert result.status == "blocked" and result.reason.startswith("grasp: met tall")
+    # The tool felt the tall box where its arm passes over the short one's top.
+    assert result.felt.y0 == pytest.approx(0.075) and result.felt.z0 == pytest.approx(0.08)
 
 
 def test_the_cup_must_land_on_the_top_face():
@@ -137,3 +139,25 @@ def test_the_target_and_unknown_objects_are_never_moved():
     assert bad.status == "refused" and "not finite" in bad.reason
     low = run(state, _suction(state, "rearrange", "a", 0.2, 0.0, "floor", 0.05, 0.1))
     assert low.status == "refused" and "below its top" in low.reason
+
+
+def test_a_push_into_a_hidden_box_is_a_blocked_step_that_feels_the_box():
+    a = box("a", (0.1, 0.1, 0.1), (0.0, 0.0, 0.0))
+    hidden = box("hidden", (0.1, 0.1, 0.1), (0.1, 0.0, 0.0))  # touching a's +x face
+    result = run(make_state([a, hidden]), Action("push", "a", dx=0.1))
+    assert result.status == "blocked" and result.blocked_by == "hidden" and not result.moved
+    assert result.state.get("a").position == (0.0, 0.0, 0.0)
+    felt = result.felt  # inside the hidden box, just beyond a's face
+    assert (felt.x0, felt.x1) == pytest.approx((0.05, 0.06))
+    assert (felt.y0, felt.y1, felt.z0, felt.z1) == pytest.approx((-0.05, 0.05, 0.0, 0.1))
+
+
+def test_a_suction_move_sweeping_a_hidden_object_is_aborted_there():
+    a = box("a", (0.08, 0.08, 0.08), (-0.2, -0.1, 0.0))
+    hidden = box("hidden", (0.06, 0.06, 0.1), (0.2, -0.1, 0.0))  # where a is lowered
+    state = make_state([a, hidden])
+    result = run(state, _suction(state, "rearrange", "a", 0.4, 0.0, "floor", 0.2, 0.2))
+    assert result.status == "blocked" and result.blocked_by == "hidden"
+    assert result.reason.startswith("lower: met hidden") and result.state is state
+    felt = result.felt
+    assert felt.x0 >= 0.17 - 1e-9 and felt.x1 <= 0.23 + 1e-9 and felt.z1 <= 0.1 + 1e-9

@@ -90,9 +90,11 @@ class _Obstacles:
         return z & self.overlapping(q)
 
     def forbidden_y(self, q: Prism, x: float, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Open intervals of centre y where ``q``'s footprint, centred at x, meets an obstacle
-        (among those ``keep`` selects)."""
-        t = self.tol
+        """Open intervals of centre y where ``q``'s footprint, centred at x, comes within the
+        tolerance of an obstacle's (among those ``keep`` selects). A spot at an interval's end
+        keeps that gap: one that merely touched would, after rounding, overlap by the
+        tolerance and stand against its neighbour, unable to be pushed."""
+        t = -self.tol
         if q.circle:
             r = q.radius - t
             ex = np.maximum(np.maximum(self.x0 - x, 0.0), x - self.x1)
@@ -170,9 +172,17 @@ class _Generator:
         else:
             lead = box(p.x0, a.x0, p.y0, p.y1, p.z0, p.z1)
         ahead = [(i, q) for i, q in zip(self.ids, self.prisms, strict=True)
-                 if i != o.id and (q.x1 > a.x1 + tol if direction > 0 else q.x0 < a.x0 - tol)]
+                 if i != o.id and self._lies_ahead(o, q, direction)]
         free, _ = push_free_distance(lead, ahead, self.shelf, direction, tol)
         return free
+
+    def _lies_ahead(self, o: PlanningObject, q: Prism, direction: int) -> bool:
+        """Whether ``q`` may stand in the way of pushing ``o``: beyond its certain face, or for
+        a round object, whose contact may lie anywhere on its side, beyond its centre."""
+        tol, a = self.p.contact_tolerance, o.inner
+        if o.outer.circle:
+            return (q.centre[0] - a.centre[0]) * direction > tol
+        return q.x1 > a.x1 + tol if direction > 0 else q.x0 < a.x0 - tol
 
     def pushes(self, o: PlanningObject) -> list[Action]:
         out = []

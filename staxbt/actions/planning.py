@@ -57,7 +57,8 @@ class PlanningScene:
 
 
 def scene_from_belief(belief: Belief) -> PlanningScene:
-    """Estimates of the visible objects; hidden objects are unknown to it."""
+    """Estimates of the visible objects, and as obstacles the seen target's bound and what the
+    tool felt; hidden objects are unknown to it."""
     by_label = {o.label: o for o in belief.objects}
     ids = {o.label: o.id for o in belief.objects}
     # An object is a stack top only if nothing seen rests, or may rest, on it.
@@ -72,12 +73,20 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
         while isinstance(current, int) and current in by_label and len(below) < len(by_label):
             below.append(by_label[current].inner.area)
             current = by_label[current].support
-        out.append(PlanningObject(o.id, o.outer, o.inner, support, o.label not in resting,
+        # Resting on the floor or on something lower down, it may reach as low as the floor:
+        # the cup must carry all of that over what stands in front.
+        outer = o.outer if o.outer.z0 <= o.bottom else o.outer.with_z(o.bottom, o.outer.z1)
+        out.append(PlanningObject(o.id, outer, o.inner, support, o.label not in resting,
                                   o.top_known and o.shape != "unknown", tuple(below),
                                   o.columns, o.label))
     obs = belief.observation
-    return PlanningScene(tuple(out), view=View(obs.depth, obs.segmentation),
-                         redrawn=belief.redrawn)
+    # What certainly stands where nothing seen can be moved: the seen target, and whatever the
+    # tool has met that no estimate explains (a hidden object it was blocked by).
+    bound = belief.target_bound
+    known = ([bound] if bound else []) + list(belief.felt)
+    names = (["(target)"] if bound else []) + [f"(felt {k + 1})" for k in range(len(belief.felt))]
+    return PlanningScene(tuple(out), tuple(known), tuple(names),
+                         view=View(obs.depth, obs.segmentation), redrawn=belief.redrawn)
 
 
 def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,

@@ -28,6 +28,9 @@ class Perceive(PortBehaviour):
     KIND = NodeKind.ACTION
     DESCRIPTION = "Observe through the robot's camera and update the belief."
     PORTS = (inout_port("belief", "Belief", description="the belief, updated in place"),
+             input_port("outcome", "Outcome", default="{outcome}",
+                        description="the last step's outcome: where a blocked move met "
+                        "something joins the belief"),
              output_port("error", "str", default="{failure}",
                          description="why the frame could not be used (no usable depth)"))
 
@@ -38,8 +41,10 @@ class Perceive(PortBehaviour):
     def update(self) -> Status:
         start = time.perf_counter()
         previous = self.get_optional("belief")
+        outcome = self.get_optional("outcome")
         try:
-            belief = perceive(self.context.robot.observe(), self.context.config, previous)
+            belief = perceive(self.context.robot.observe(), self.context.config, previous,
+                              felt=getattr(outcome, "felt", None))
         except NoUsableDepthError as exc:  # the tree decides what to do about a blind frame
             self.set_output("error", str(exc))
             self.feedback_message = str(exc)

@@ -36,6 +36,7 @@ from staxbt.perception.tracking import Tracks, segment_chroma
 from staxbt.perception.visibility import target_mask, target_segments, visibility
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
+from staxbt.world.geometry import Prism, collide
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,8 @@ class Belief:
     target_ratio: float
     delivered: Observation | None = None  # the camera's own frame, when perception redrew it
     tracks: Tracks | None = None  # the objects' identities (RGB-D segmentation)
+    target_bound: Prism | None = None  # where the seen target lies (OccupancyModel.bound)
+    felt: tuple[Prism, ...] = ()  # where the tool met something no estimate explains
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -85,9 +88,11 @@ class Belief:
         return object_id in self._by_id
 
 
-def perceive(observation: Observation, config: Config, previous: Belief | None = None) -> Belief:
-    """The belief after ``observation``; ``previous`` carries the occupancy history and the
-    objects' identities."""
+def perceive(observation: Observation, config: Config, previous: Belief | None = None,
+             felt: Prism | None = None) -> Belief:
+    """The belief after ``observation``; ``previous`` carries the occupancy history, the
+    objects' identities and what the tool felt; ``felt`` is where the last step's tool met
+    something (a blocked move)."""
     frame, config, rectified, backs = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame
@@ -114,11 +119,26 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
     memory = {r: history(previous.memory.get(r) if previous else None, occ.p1d,
                          robust=restored is not None and config.perception.history == "robust")
               for r, occ in occupancy.items()}
+    bound = model.bound(occupancy[ratio])
+    touched = _unexplained((*(previous.felt if previous else ()), *([felt] if felt else [])),
+                           [o.inner for o in objects], config)
     return Belief(step=previous.step + 1 if previous else 0, observation=frame,
                   objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
                   occupancy=MappingProxyType(occupancy), memory=MappingProxyType(memory),
                   target_ratio=ratio, delivered=observation if frame is not observation else None,
-                  tracks=tracks)
+                  tracks=tracks, target_bound=bound, felt=touched)
+
+
+def _unexplained(felt: tuple[Prism, ...], seen: list[Prism], config: Config) -> tuple[Prism, ...]:
+    """The felt volumes that no seen object accounts for, each once: one that reaches into an
+    object's certain part was that object, whose estimate now stands for it (and may be moved,
+    which a felt volume may not). The target never moves: what the tool felt of it stays."""
+    tol = config.actions.contact_tolerance
+    out: list[Prism] = []
+    for f in felt:
+        if f not in out and not any(collide(f, s, tol) for s in seen):
+            out.append(f)
+    return tuple(out)
 
 
 def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config, bool,

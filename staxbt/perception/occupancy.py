@@ -153,6 +153,19 @@ class OccupancyModel:
     def grid_shape(self) -> tuple[int, int]:
         return (len(self.ys), len(self.xs))
 
+    def bound(self, occupancy: Occupancy) -> Prism | None:
+        """The box every pose still possible lies in (a grid step's slack around them), when
+        the poses had to explain a visible target: where the seen target certainly is."""
+        if not occupancy.collapsed or not occupancy.possible.any():
+            return None
+        rows, cols = np.nonzero(occupancy.possible)
+        occ = self.config.occupancy
+        hw = self.width / 2 + occ.pose_step_x / 2
+        hd = self.depth / 2 + occ.pose_step_y / 2
+        return Prism(float(self.xs[cols].min() - hw), float(self.xs[cols].max() + hw),
+                     float(self.ys[rows].min() - hd), float(self.ys[rows].max() + hd), 0.0,
+                     self.heights[occupancy.aspect_ratio])
+
     # --- precomputation -------------------------------------------------------------------
 
     def _chords(self, gx: np.ndarray, gy: np.ndarray) -> _Entries:

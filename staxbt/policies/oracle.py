@@ -171,7 +171,7 @@ class Planner:
             for action in generate_actions(scene_from_state(current), self.config,
                                            self.camera, self.kinds, only):
                 result = apply_action(current, action, self.config.actions)
-                if result.status == "refused":
+                if not result.moved:
                     continue
                 key = state_key(result.state)
                 if best_g.get(key, self.max_depth + 1) <= g + 1:

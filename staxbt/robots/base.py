@@ -28,7 +28,7 @@ from staxbt.render.renderer import render_state, state_labels, target_visibility
 from staxbt.render.sensor import Sensor
 from staxbt.world.action import Action
 from staxbt.world.first_order import MoveResult
-from staxbt.world.geometry import point_distance
+from staxbt.world.geometry import Prism, point_distance
 from staxbt.world.objects import FLOOR, ShelfObject
 from staxbt.world.scene import Scene
 from staxbt.world.state import ShelfState
@@ -36,13 +36,15 @@ from staxbt.world.state import ShelfState
 if TYPE_CHECKING:  # the arm model loads SAPIEN, which plain foss never needs
     from staxbt.motion.planner import KinematicFailure
 
-# "done": executed as asked; "stopped": a push ended at a contact; "refused": not executed
-# (state unchanged), e.g. a collision on the path; "kinematic_failure": the arm cannot do it;
+# "done": executed as asked; "stopped": a push ended at a contact; "blocked": the tool or the
+# object met something before the object moved (a step; the robot felt where); "refused": not
+# executed (state unchanged), decided before anything moved; "kinematic_failure": the arm
+# cannot do it;
 # the others are physical outcomes of real execution (the world changed, not as intended);
 # on the Fetch, "aborted" (a tolerance violation), "preempted" and "run_stopped" stop the arm
 # mid-motion.
 KINEMATIC_FAILURE = "kinematic_failure"
-OUTCOME_STATUSES = ("done", "stopped", "refused", KINEMATIC_FAILURE, "suction_lost",
+OUTCOME_STATUSES = ("done", "stopped", "blocked", "refused", KINEMATIC_FAILURE, "suction_lost",
                     "toppled", "knocked", "off_support", "aborted", "preempted", "run_stopped")
 
 
@@ -60,6 +62,7 @@ class Outcome:
     blocked_by: str | None = None
     segment: str | None = None  # the motion segment of a kinematic failure
     details: tuple[tuple[str, Any], ...] = ()  # physical outcomes: (object id, what) pairs
+    felt: Prism | None = None  # where a blocked move met something (shelf frame)
 
     def __post_init__(self) -> None:
         if self.status not in OUTCOME_STATUSES:
@@ -68,7 +71,7 @@ class Outcome:
     @classmethod
     def of_move(cls, result: MoveResult) -> Outcome:
         """The outcome the first-order model's ``result`` stands for (done, stopped, refused)."""
-        return cls(result.status, result.reason, blocked_by=result.blocked_by)
+        return cls(result.status, result.reason, blocked_by=result.blocked_by, felt=result.felt)
 
     @classmethod
     def of_failure(cls, failure: KinematicFailure) -> Outcome:

@@ -28,8 +28,8 @@ from staxbt.config import Config
 from staxbt.motion.path import PUSH_GAP, push_path
 from staxbt.motion.tool import DEFAULT_TOOL
 from staxbt.world.action import Action
-from staxbt.world.first_order import MoveResult, apply_action
-from staxbt.world.geometry import Prism, box, collide, free_distance_x
+from staxbt.world.first_order import FEEL, MoveResult, apply_action
+from staxbt.world.geometry import Prism, box, collide, free_distance_x, overlap
 from staxbt.world.objects import ShelfObject
 from staxbt.world.state import ShelfState
 
@@ -91,22 +91,25 @@ def _guard_push(action: Action, before: ShelfState, result: MoveResult,
     others = [o for o in before.all_objects() if o.id != obj.id]
     for other in others:
         if collide(way_in, other.prism, tol):
-            return action, MoveResult(before, "refused", f"the tool's way in beside {obj.id} "
-                                      f"is blocked by {other.id}", blocked_by=other.id)
+            return action, MoveResult(before, "blocked", f"the tool's way in beside {obj.id} "
+                                      f"is blocked by {other.id}", blocked_by=other.id,
+                                      felt=overlap(way_in, other.prism))
     direction = 1 if action.dx > 0 else -1
-    travel, by = math.inf, ""
+    travel, by, met = math.inf, "", None
     for part in parts:
         for other in others:
             d = free_distance_x(part, other.prism, direction, tol)
             if d < travel:
-                travel, by = d, other.id
+                travel, by, met = d, other.id, (part, other.prism)
     # The tool starts PUSH_GAP from the face: the object moves that much less than the tool.
     distance = travel - PUSH_GAP
     if distance >= abs(action.dx) - 1e-9:
         return action, result
     if distance < NO_MOTION:
-        return action, MoveResult(before, "refused", f"pushing {obj.id}, the tool would push "
-                                  f"{by} along", blocked_by=by)
+        part, other = met
+        felt = overlap(part.shifted(direction * (travel + FEEL)), other)
+        return action, MoveResult(before, "blocked", f"pushing {obj.id}, the tool would push "
+                                  f"{by} along", blocked_by=by, felt=felt)
     shorter = replace(action, dx=direction * float(np.round(distance, 6)))
     moved = apply_action(before, shorter, config.actions)
     return shorter, MoveResult(moved.state, "stopped", f"stopped after {distance:.3f} m: the "

@@ -1,10 +1,16 @@
 """The first-order shelf model: an action applied to the true state as a rigid, checked move.
 
 No dynamics: a push slides its object along x until the requested distance or the first contact
-(with any object, hidden ones included, or a wall); a suction action is refused, leaving the
-state unchanged, when the grasp, the tool or any part of the swept path collides, or when the
-placement breaks a stack rule. Objects never leave the shelf. This is the model of the ``foss``
-robot and of the oracle's search, so both see exactly the same world.
+(with any object, hidden ones included, or a wall). A move that meets something is made up to
+the contact, as a robot's guarded move is, and is a step: a push that cannot move at all is
+"blocked"; a suction move whose grasp, tool or swept path meets an object is aborted at that
+segment and the object put back where it was (the way it came is free), "blocked" too, the
+state unchanged. Either names what it met and the volume the tool felt (``felt``: part of the
+obstacle, so a robot knows it is there from now on). "refused" is left for what is decided
+before anything moves: the object is not a stack top or is the target, the cup misses its top
+face, the cup heights or the ceiling do not allow the move, the placement breaks a stack rule.
+Objects never leave the shelf. This is the model of the ``foss`` robot and of the oracle's
+search, so both see exactly the same world.
 """
 
 from __future__ import annotations
@@ -15,26 +21,38 @@ from typing import Literal
 
 from staxbt.config import ActionConfig, ShelfConfig
 from staxbt.world.action import Action
-from staxbt.world.geometry import Prism, box, collide, free_distance_x, holds_point, sweep
+from staxbt.world.geometry import (
+    Prism,
+    box,
+    collide,
+    free_distance_x,
+    holds_point,
+    overlap,
+    sweep,
+)
 from staxbt.world.objects import FLOOR, ShelfObject
 from staxbt.world.state import ShelfState, StackRuleError
 
-MoveStatus = Literal["done", "stopped", "refused"]
-_NO_MOTION = 1e-3  # m: a push blocked within this is refused (nothing moved)
+MoveStatus = Literal["done", "stopped", "blocked", "refused"]
+_NO_MOTION = 1e-3  # m: a push blocked within this moved nothing
+FEEL = 0.01  # m: how far into an obstacle beyond a blocked push's face the tool feels it
 
 
 @dataclass(frozen=True)
 class MoveResult:
-    """The state after a move; ``status`` "stopped" is a push that ended at a contact."""
+    """The state after a move; ``status`` "stopped" is a push that ended at a contact,
+    "blocked" a move that met something before its object moved (``felt``: where)."""
 
     state: ShelfState
     status: MoveStatus
     reason: str = ""
     blocked_by: str | None = None
+    felt: Prism | None = None
 
     @property
     def moved(self) -> bool:
-        return self.status != "refused"
+        """The object moved (the move was made and got somewhere)."""
+        return self.status in ("done", "stopped")
 
 
 def apply_action(state: ShelfState, action: Action, params: ActionConfig) -> MoveResult:
@@ -80,8 +98,10 @@ def _push(state: ShelfState, obj: ShelfObject, action: Action,
     free, by = push_free_distance(obj.prism, others, state.shelf, direction,
                                   params.contact_tolerance)
     if free < _NO_MOTION:
-        return MoveResult(state, "refused", f"{obj.id} is already against {by}: it cannot be "
-                          f"pushed {'+x' if direction > 0 else '-x'}", blocked_by=by)
+        felt = None if by == "wall" else _felt_by_push(obj.prism, state.get(by).prism,
+                                                       direction)
+        return MoveResult(state, "blocked", f"{obj.id} is already against {by}: it cannot be "
+                          f"pushed {'+x' if direction > 0 else '-x'}", blocked_by=by, felt=felt)
     distance = min(abs(action.dx), free)
     x, y, z = obj.position
     try:
@@ -92,6 +112,35 @@ def _push(state: ShelfState, obj: ShelfObject, action: Action,
         return MoveResult(new_state, "stopped", f"stopped after {distance:.3f} m by contact "
                           f"with {by}", blocked_by=by)
     return MoveResult(new_state, "done")
+
+
+def _felt_by_push(p: Prism, other: Prism, direction: int) -> Prism:
+    """Where a push of ``p`` that cannot move feels ``other``: a small box just inside
+    ``other`` at the point of contact, clear of ``p`` itself (so a robot that later sees ``p``
+    does not take the felt box for it)."""
+    z0, z1 = max(p.z0, other.z0), min(p.z1, other.z1)
+    if not p.circle and not other.circle:  # flat faces: the slab beyond the leading face
+        x = p.x1 if direction > 0 else p.x0 - FEEL
+        return overlap(box(x, x + FEEL, p.y0, p.y1, z0, z1), other)
+    (px, py), (ox, oy) = p.centre, other.centre
+    if other.circle:  # the contact lies on the line between the centres
+        cx, cy = _towards(ox, oy, px, py, other.radius)
+        nx, ny = _unit(ox - cx, oy - cy)
+    else:  # a circle against a box: the box's point nearest the circle's centre
+        cx, cy = min(max(px, other.x0), other.x1), min(max(py, other.y0), other.y1)
+        nx, ny = _unit(cx - px, cy - py)
+    mx, my, h = cx + nx * FEEL / 2, cy + ny * FEEL / 2, FEEL / 4
+    return box(mx - h, mx + h, my - h, my + h, z0, z1)
+
+
+def _towards(x: float, y: float, tx: float, ty: float, r: float) -> tuple[float, float]:
+    ux, uy = _unit(tx - x, ty - y)
+    return x + ux * r, y + uy * r
+
+
+def _unit(x: float, y: float) -> tuple[float, float]:
+    n = math.hypot(x, y)
+    return (x / n, y / n) if n > 0 else (0.0, 0.0)
 
 
 def suction_path(obj: ShelfObject, action: Action, rest_bottom: float, shelf: ShelfConfig,
@@ -148,8 +197,8 @@ def _suction(state: ShelfState, obj: ShelfObject, action: Action,
     for motion, solid in suction_path(obj, action, rest_bottom, shelf, params):
         for oid, prism in others:
             if collide(solid, prism, tol):
-                return MoveResult(state, "refused", f"{motion}: collides with {oid}",
-                                  blocked_by=oid)
+                return MoveResult(state, "blocked", f"{motion}: met {oid}, aborted there and "
+                                  f"{obj.id} put back", blocked_by=oid, felt=overlap(solid, prism))
     x, y, _ = obj.position
     try:
         new_state = state.with_moved(obj.id, (x + action.dx, y + action.dy, rest_bottom),

@@ -104,6 +104,13 @@ def collide(a: Prism, b: Prism, tol: float) -> bool:
     return z_overlap(a, b, tol) and footprints_overlap(a, b, tol)
 
 
+def overlap(a: Prism, b: Prism) -> Prism:
+    """The box where the two prisms' bounding boxes meet (empty boxes have x1 < x0 etc.): a
+    volume that, when they collide, holds part of each."""
+    return box(max(a.x0, b.x0), min(a.x1, b.x1), max(a.y0, b.y0), min(a.y1, b.y1),
+               max(a.z0, b.z0), min(a.z1, b.z1))
+
+
 def footprint_contains(outer: Prism, inner: Prism, tol: float) -> bool:
     """Whether ``inner``'s footprint lies inside ``outer``'s (``tol`` of overhang allowed)."""
     if not outer.circle:

@@ -28,6 +28,7 @@ from staxbt.robots.sim.camera import vulkan_problem
 from staxbt.robots.sim.outcomes import classify
 from staxbt.robots.sim.state import reconstruct, tilt
 from staxbt.world.action import Action
+from staxbt.world.geometry import collide
 from staxbt.world.first_order import apply_action
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene
@@ -133,8 +134,8 @@ def test_forced_kinematic_failure_then_reset_then_success() -> None:
 
 def test_the_runners_recovery_saves_a_forced_failure() -> None:
     robot = _robot(fail_plans=1)
-    action, outcome, refused = execute_first_feasible(robot, [PUSH])
-    assert action == PUSH and outcome.status == "done" and refused == 0
+    action, outcome, tried = execute_first_feasible(robot, [PUSH])
+    assert action == PUSH and outcome.status == "done" and tried == ()
     assert outcome.details[0][0] == "retried after"
     assert [o.status for _, o in robot.history] == ["kinematic_failure", "done"]
 
@@ -173,7 +174,7 @@ def test_push_into_a_wall_stops_at_the_contact() -> None:
     assert robot.true_state().get("a").prism.x1 == pytest.approx(0.4, abs=ACCURACY)
 
 
-def test_a_push_whose_tool_cannot_get_in_is_not_made() -> None:
+def test_a_push_whose_tool_cannot_get_in_is_a_blocked_step() -> None:
     # "n" stands in front of "a", in the corridor the tool enters by to push a's -x face.
     state = make_state([box("a", (0.06, 0.06, 0.10), (0.0, -0.1, 0.0)),
                         box("n", (0.04, 0.04, 0.10), (-0.06, 0.0, 0.0))])
@@ -181,10 +182,11 @@ def test_a_push_whose_tool_cannot_get_in_is_not_made() -> None:
     assert apply_action(state, push, CONFIG.actions).status == "done"  # the thin-blade model
     robot = _robot(state)
     outcome = robot.execute(push)
-    assert outcome.status == "refused" and outcome.blocked_by == "n"
+    assert outcome.status == "blocked" and outcome.blocked_by == "n" and outcome.executed
     assert "way in" in outcome.reason and robot.true_state() == state
+    assert collide(outcome.felt, state.get("n").prism, 0.0)  # the tool felt n
     reach = FossRobot(CONFIG.with_overrides(motion={"foss_reach": True}), Scene(state))
-    assert reach.execute(push).status == "refused"
+    assert reach.execute(push).status == "blocked"
 
 
 def test_a_push_stops_where_the_tool_meets_an_object_in_front() -> None:
@@ -431,7 +433,7 @@ def test_on_generated_shelves_physics_does_what_the_guarded_model_predicts() -> 
         policy = make_policy("darss", CONFIG, robot.camera)
         run_episode(robot, policy, CONFIG, horizon=4, seed=scene.seed or 0)
         outcomes = [o for _, o in robot.history if o.executed]
-        assert all(o.status in ("done", "stopped") for o in outcomes), outcomes
+        assert all(o.status in ("done", "stopped", "blocked") for o in outcomes), outcomes
         executed += len(outcomes)
         tool_stops += sum("the tool met" in o.reason for o in outcomes)
     assert executed >= 8 and tool_stops >= 2

@@ -1,0 +1,122 @@
+"""Honest step accounting: a move that meets what the belief did not contain is a step, and
+the generator never proposes what the belief alone shows cannot be done."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from staxbt.actions.generate import FULL, generate_actions
+from staxbt.actions.planning import scene_from_belief
+from staxbt.config import DEFAULT
+from staxbt.episode import run_episode
+from staxbt.perception.belief import perceive
+from staxbt.policies.base import make_policy
+from staxbt.render.camera import Camera
+from staxbt.robots.foss import FossRobot
+from staxbt.world.action import Action
+from staxbt.world.first_order import apply_action
+from staxbt.world.geometry import collide
+from staxbt.world.scene import Scene
+
+from helpers import box, cyl, generated, make_state, observe
+
+CAMERA = Camera.from_config(DEFAULT.camera)
+TOL = DEFAULT.actions.contact_tolerance
+
+
+def _hidden_behind() -> tuple:
+    """A box in front hides a short box beside another one: pushing the visible one along +x
+    meets the hidden one."""
+    front = box("front", (0.14, 0.05, 0.3), (0.1, 0.2, 0.0))
+    back = box("back", (0.1, 0.1, 0.1), (0.0, -0.1, 0.0))
+    hidden = box("hidden", (0.08, 0.08, 0.06), (0.09, -0.1, 0.0))  # touching back's +x face
+    return make_state([front, back, hidden])
+
+
+def test_a_push_into_a_hidden_box_is_a_step_and_the_robot_remembers_the_box():
+    state = _hidden_behind()
+    robot = FossRobot(DEFAULT, Scene(state))
+    belief = perceive(robot.observe(), DEFAULT)
+    assert not belief.has("hidden") and belief.has("back")
+    outcome = robot.execute(Action("push", "back", dx=0.1, q=(-0.05, -0.1, 0.05)))
+    assert outcome.status == "blocked" and outcome.executed and outcome.blocked_by == "hidden"
+    assert robot.true_state() == state  # nothing moved
+    assert collide(outcome.felt, state.get("hidden").prism, 0.0)
+    after = perceive(robot.observe(), DEFAULT, belief, felt=outcome.felt)
+    assert after.felt == (outcome.felt,)
+    # The felt volume is an obstacle now: the same push is not proposed again.
+    pushes = [a for a in generate_actions(scene_from_belief(after), DEFAULT, CAMERA)
+              if a.kind == "push" and a.object_id == "back" and a.dx > 0]
+    assert pushes == [] or all(a.dx < 0.01 for a in pushes)
+
+
+def test_a_felt_volume_is_dropped_once_an_estimate_explains_it():
+    state = _hidden_behind()
+    robot = FossRobot(DEFAULT, Scene(state))
+    outcome = robot.execute(Action("push", "back", dx=0.1, q=(-0.05, -0.1, 0.05)))
+    # The front box goes: the hidden one is seen, and its estimate stands for what was felt.
+    robot.state = make_state([state.get("back"), state.get("hidden")])
+    belief = perceive(robot.observe(), DEFAULT, felt=outcome.felt)
+    assert belief.has("hidden") and belief.felt == ()
+
+
+def test_a_round_object_against_a_hidden_one_is_felt_outside_itself():
+    # Two touching cylinders side by side in y: the contact is off the pusher's axis.
+    c = cyl("c", 0.05, 0.1, (0.0, -0.1, 0.0))
+    d = cyl("d", 0.03, 0.05, (-0.048, -0.036, 0.0))  # touching c (0.08 apart), ahead in -x
+    state = make_state([c, d])
+    result = apply_action(state, Action("push", "c", dx=-0.1), DEFAULT.actions)
+    assert result.status == "blocked" and result.blocked_by == "d"
+    assert collide(result.felt, d.prism, 0.0) and not collide(result.felt, c.prism, 0.0)
+
+
+def _seen(belief) -> set[str]:
+    seen = {o.id for o in belief.objects}
+    if belief.target_bound is not None:
+        seen.add("target")
+    return seen
+
+
+def _preprocessed(scene: Scene) -> Scene:
+    policy = make_policy("dar-destacked", DEFAULT, CAMERA)
+    return replace(scene, state=policy.preprocess(scene.state))
+
+
+@pytest.mark.parametrize("n", [10, 16, 20])
+@pytest.mark.parametrize("prepare", [lambda s: s, _preprocessed], ids=["generated", "destacked"])
+def test_no_generated_action_is_refused_or_blocked_by_what_the_belief_saw(n, prepare):
+    checked = 0
+    for scene in generated(n, 6, 11):
+        state = prepare(scene).state
+        belief = perceive(observe(state), DEFAULT)
+        seen = _seen(belief)
+        planning = scene_from_belief(belief)
+        heights = {o.id: o.height for o in planning.objects}
+        for action in generate_actions(planning, DEFAULT, CAMERA, FULL):
+            result = apply_action(state, action, DEFAULT.actions)
+            checked += 1
+            if result.status == "done":
+                continue
+            why = (action.describe(), result.reason)
+            if result.blocked_by is None:
+                # The one refusal left to the truth: the object's bottom was hidden and it
+                # proves taller than anything seen of it, too tall for the cup heights.
+                assert "below its top" in result.reason, why
+                true_height = state.get(action.object_id).height
+                assert true_height > heights[action.object_id] + TOL, why
+                continue
+            # Whatever stopped it was not in view: hidden, or the target while unseen.
+            assert result.blocked_by not in seen, why
+    assert checked > 100
+
+
+def test_episodes_never_repeat_a_blocked_action():
+    for scene in generated(20, 6, 0):
+        scene = _preprocessed(scene)
+        robot = FossRobot(DEFAULT, scene)
+        policy = make_policy("dar-destacked", DEFAULT, CAMERA)
+        result = run_episode(robot, policy, DEFAULT, 40, seed=scene.seed or 0)
+        blocked = [r.action for r in result.records if r.outcome.status == "blocked"]
+        assert len(blocked) == len(set(blocked)), [a.describe() for a in blocked]
