@@ -28,8 +28,8 @@ from staxbt.robots.sim.camera import vulkan_problem
 from staxbt.robots.sim.outcomes import classify
 from staxbt.robots.sim.state import reconstruct, tilt
 from staxbt.world.action import Action
-from staxbt.world.geometry import collide
 from staxbt.world.first_order import apply_action
+from staxbt.world.geometry import collide
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene
 
