@@ -1,5 +1,6 @@
 """How crowded the generated shelves are: the share of the shelf floor the occluders cover
-(their footprints' union, on a 1 mm grid) and the share of objects that stand on another.
+(their footprints' union, on a 1 mm grid: staxbt.world.generate.floor_cover) and the share of
+objects that stand on another.
 
     python benchmarks/bench_floor.py
 
@@ -13,27 +14,8 @@ import numpy as np
 
 from staxbt.config import DEFAULT
 from staxbt.render.renderer import visibility_for
-from staxbt.world.generate import generate_scenes
+from staxbt.world.generate import floor_cover, generate_scenes
 from staxbt.world.objects import FLOOR
-
-_STEP = 0.001  # m
-
-
-def floor_cover(state) -> float:
-    """The share of the shelf floor under some occluder's footprint."""
-    (x0, x1), (y0, y1) = state.shelf.x_range, state.shelf.y_range
-    xs = np.arange(x0 + _STEP / 2, x1, _STEP)
-    ys = np.arange(y0 + _STEP / 2, y1, _STEP)
-    gx, gy = np.meshgrid(xs, ys)
-    covered = np.zeros(gx.shape, bool)
-    for o in state.objects:
-        p = o.prism
-        if p.circle:
-            cx, cy = p.centre
-            covered |= np.hypot(gx - cx, gy - cy) <= p.radius
-        else:
-            covered |= (gx >= p.x0) & (gx <= p.x1) & (gy >= p.y0) & (gy <= p.y1)
-    return float(covered.mean())
 
 
 def main(count: int = 100) -> None:

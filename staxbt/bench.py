@@ -7,6 +7,9 @@
 
     python -m staxbt.bench --preset perception --workers 2 --out runs/perception
 
+    python -m staxbt.bench --preset sensitivity --workers 2 --out runs/sensitivity
+    python -m staxbt.bench --preset density --workers 2 --out runs/density
+
 A policy may name the frames it gets, ``POLICY@SENSOR[+rgbd][+head]``: the depth camera's
 model (``darss@carmine``: the ``[sensor] model`` of staxbt.render.sensor), RGB-D segmentation
 instead of the simulator's (``+rgbd``) and the camera pose (``+head``: the Fetch's head camera,
@@ -14,6 +17,13 @@ instead of the simulator's (``+rgbd``) and the camera pose (``+head``: the Fetch
 success is the robot's own verdict, from its estimated visibility; the table adds the success
 rate against the simulator's exact visibility and how often the two disagree, and with RGB-D
 segmentation the identity switches per episode.
+
+A label may end in the episode's conditions, ``POLICY#KEY=VALUE[;KEY=VALUE]``: ``V`` (the
+visibility threshold, e.g. ``darss#V=0.7``), ``target`` (the target's height : width, e.g.
+``darss#target=2``; the shelves are generated anew around the taller target, as the paper
+does) and ``size`` (every occluder's footprint scaled, e.g. ``darss#size=1.3``; shelves
+generated anew: a denser shelf). Every row records its shelf's floor cover; the table adds
+its mean.
 
 Every (policy, object count, scene index) episode is one row of ``DIR/trials.csv``, appended
 as soon as it finishes; restarted with the same arguments the benchmark skips the rows already
@@ -46,11 +56,11 @@ from staxbt.cli import (
     register_bad_input,
     run_cli,
 )
-from staxbt.config import CAMERA_POSES, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Config
+from staxbt.config import CAMERA_POSES, DEFAULT, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Config
 from staxbt.episode import EpisodeResult, run_trial
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
-from staxbt.world.generate import generate_scene, scene_seed
+from staxbt.world.generate import floor_cover, generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scenes
 
 register_bad_input(PolicyError)
@@ -60,7 +70,7 @@ PHYSICAL = ["knocked", "toppled", "suction_lost", "off_support"]
 COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps",
            "mean_decision_s", "failure_reason", "final_visibility", "refused_attempts",
            "max_decision_s", "true_success", "true_final_visibility", "wall_s",
-           "identity_switches", "attempted_actions", "kinematic_failures", "blocked",
+           "identity_switches", "floor_cover", "attempted_actions", "kinematic_failures", "blocked",
            *PHYSICAL]
 
 PRESETS = {
@@ -73,6 +83,14 @@ PRESETS = {
               "objects": "6,10,16", "trials": 100},
     # DARSS on what perception is given: the simulator's segmentation or RGB-D's, the level
     # camera or the Fetch's head camera, exact frames or carmine's.
+    # The paper's sec. 5.5: the visibility threshold and the target's aspect ratio.
+    "sensitivity": {"policies": "darss#V=0.7,darss,darss#V=0.9,darss#target=2,darss#target=4",
+                    "objects": "6,8,10,12,14,16", "trials": 100},
+    # Table 2 at three densities: today's shelves, and denser ones of larger occluders.
+    "density": {"policies": ",".join(f"{p}{d}" for d in ("", "#size=1.25", "#size=1.5")
+                                     for p in ("dar", "dar-destacked", "darss-no-destack",
+                                               "darss-no-stack", "darss")),
+                "objects": "6,10,16,20", "trials": 100},
     "perception": {"policies": ",".join(f"darss@{s}{seg}{pose}" for s in ("ideal", "carmine")
                                         for pose in ("", "+head") for seg in ("", "+rgbd")),
                    "objects": "6,10,16", "trials": 100},
@@ -99,12 +117,52 @@ def _init_worker(config: Config, seed: int, scenes: dict[int, list[Scene]] | Non
     _WORKER.update(config=config, seed=seed, scenes=scenes, visibility=visibility_for(config))
 
 
-def _scene(n: int, index: int) -> Scene:
+def _scene(n: int, index: int, config: Config) -> Scene:
     scenes = _WORKER["scenes"]
     if scenes is not None:
         return scenes[n][index]
     seed = scene_seed(n, _WORKER["seed"], index)
-    return generate_scene(n, seed, _WORKER["config"], _WORKER["visibility"])
+    return generate_scene(n, seed, config, _WORKER["visibility"])
+
+
+VARIANTS = {"V": "the visibility threshold V, in (0, 1]",
+            "target": "the target's aspect ratio (height : width), one of the occupancy's",
+            "size": "the occluders' footprint scale, in [0.5, 2]"}
+
+
+def with_variant(label: str, config: Config) -> tuple[str, Config]:
+    """``darss#V=0.7;target=2`` -> ("darss", the config of those conditions), or CliError."""
+    head, _, tail = label.partition("#")
+    for item in filter(None, tail.split(";")):
+        key, eq, text = item.partition("=")
+        if not eq or key not in VARIANTS:
+            raise CliError(f"--policies: {label!r}: bad condition {item!r}; conditions: "
+                           + ", ".join(f"{k}=VALUE ({v})" for k, v in VARIANTS.items()))
+        try:
+            value = float(text)
+        except ValueError:
+            raise CliError(f"--policies: {label!r}: {key} must be a number, got {text!r}"
+                           ) from None
+        config = _condition(config, key, value, label)
+    return head, config
+
+
+def _condition(config: Config, key: str, value: float, label: str) -> Config:
+    if key == "V":
+        if not 0.0 < value <= 1.0:
+            raise CliError(f"--policies: {label!r}: V must lie in (0, 1], got {value:g}")
+        return config.with_overrides(episode={"visibility_threshold": value})
+    if key == "target":
+        if value not in config.occupancy.aspect_ratios:
+            raise CliError(f"--policies: {label!r}: target must be one of the occupancy's "
+                           f"aspect ratios {list(config.occupancy.aspect_ratios)}, got {value:g}")
+        return config.with_overrides(target={"aspect_ratio": value})
+    if not 0.5 <= value <= 2.0:
+        raise CliError(f"--policies: {label!r}: size must lie in [0.5, 2], got {value:g}")
+    o = config.objects
+    scaled = {name: [value * v for v in getattr(o, name)]
+              for name in ("cuboid_width", "cuboid_depth", "cylinder_radius")}
+    return config.with_overrides(objects=scaled)
 
 
 def with_sensor(policy: str, config: Config) -> tuple[str, Config]:
@@ -137,9 +195,10 @@ def frame_options(text: str) -> tuple[str, str, str]:
 
 def _run(job: Job) -> dict:
     start = time.perf_counter()
-    scene = _scene(job.n_objects, job.index)
+    framed, conditions = with_variant(job.policy, _WORKER["config"])
     # The scene is the same for every sensor: generated from the config without it.
-    policy, config = with_sensor(job.policy, _WORKER["config"])
+    scene = _scene(job.n_objects, job.index, conditions)
+    policy, config = with_sensor(framed, conditions)
     result = run_trial(scene, policy, config)
     times = result.decision_times
     return {"policy": job.policy, "n_objects": job.n_objects, "scene_index": job.index,
@@ -155,7 +214,8 @@ def _run(job: Job) -> dict:
             else f"{result.true_final_visibility:.4f}",
             "wall_s": f"{time.perf_counter() - start:.3f}",
             "identity_switches": "" if result.identity_switches is None
-            else result.identity_switches, **accounting(result)}
+            else result.identity_switches, "floor_cover": f"{floor_cover(scene.state):.4f}",
+            **accounting(result)}
 
 
 def accounting(result: EpisodeResult) -> dict[str, int]:
@@ -278,7 +338,7 @@ def summarise(rows: list[dict], policies: list[str], objects: list[int]) -> dict
             out[(p, n)] = {"trials": len(cell), "sr": 100.0 * len(wins) / len(cell),
                            "median": med, "q1": q1, "q3": q3,
                            "decision_s": float(np.mean(times)), **_verdicts(cell),
-                           **_switches(cell)}
+                           **_switches(cell), **_accounting(cell)}
     return out
 
 
@@ -294,6 +354,16 @@ def _verdicts(cell: list[dict]) -> dict:
     return {"true_sr": 100.0 * sum(truth) / n,
             "false_success": 100.0 * sum(s and not t for s, t in pairs) / n,
             "missed_success": 100.0 * sum(t and not s for s, t in pairs) / n}
+
+
+def _accounting(cell: list[dict]) -> dict:
+    """The cell's steps, refusals and blocked steps (totals), and its mean floor cover (%)."""
+    if any(r.get("blocked") in (None, "") for r in cell):
+        return {}  # rows of a run before this accounting
+    total = {k: sum(int(r[k]) for r in cell) for k in ("steps", "refused_attempts", "blocked")}
+    return {"all_steps": total["steps"], "refused": total["refused_attempts"],
+            "blocked": total["blocked"],
+            "floor": 100.0 * float(np.mean([float(r["floor_cover"]) for r in cell]))}
 
 
 def _switches(cell: list[dict]) -> dict:
@@ -327,12 +397,22 @@ def table_markdown(summary: dict, policies: list[str], objects: list[int]) -> st
             lines.append("|  | ID switches | " + " | ".join(
                 f"{c['switches']:.2f}" if c and "switches" in c else "" for c in cells) + " |")
         lines.append("|  | Steps | " + " | ".join(steps) + " |")
+        if any(c and "blocked" in c for c in cells):
+            lines.append("|  | Refused / blocked | " + " | ".join(
+                f"{c['refused']} / {c['blocked']} of {c['all_steps']}" if c and "blocked" in c
+                else "" for c in cells) + " |")
         lines.append("|  | Decision | " + " | ".join(secs) + " |")
+        if any(c and "floor" in c for c in cells):
+            lines.append("|  | Floor | " + " | ".join(
+                f"{c['floor']:.1f}%" if c and "floor" in c else "" for c in cells) + " |")
     trials = sorted({c["trials"] for c in summary.values()})
     note = (f"\nSR: success rate (the robot's verdict); True SR: against the simulator's exact "
             f"visibility; False / missed: episodes it called a success that were not, and "
             f"the reverse; Steps: median (first – third quartile) over successful "
-            f"episodes; Decision: mean perception + ranking time per step; ID switches: mean "
+            f"episodes; Refused / blocked: attempts refused before anything moved, and steps "
+            f"that met something the plan did not contain (a push stopped short included), "
+            f"of all steps of the cell's episodes; Decision: mean perception + ranking time "
+            f"per step; Floor: the occluders' mean floor cover; ID switches: mean "
             f"identity switches per episode (RGB-D segmentation). Trials per cell: "
             f"{', '.join(map(str, trials))}.\n")
     return "\n".join(lines) + "\n" + note
@@ -370,12 +450,13 @@ def plot(summary: dict, policies: list[str], objects: list[int], path: Path) -> 
 
 def split_policies(text: str) -> list[str]:
     """``darss,mctsss:k=2,m=500`` -> ["darss", "mctsss:k=2,m=500"]: a ``key=value`` item
-    continues the policy before it."""
+    (before any ``#`` of conditions) continues the policy before it."""
     out: list[str] = []
     for item in (t.strip() for t in text.split(",")):
         if not item:
             continue
-        if "=" in item and ":" not in item and out:
+        head = item.partition("#")[0]
+        if "=" in head and ":" not in head and out:
             out[-1] += "," + item
         else:
             out.append(item)
@@ -383,8 +464,11 @@ def split_policies(text: str) -> list[str]:
 
 
 def _policy_name(text: str) -> str:
-    """The canonical ``POLICY[@SENSOR]`` name, or one clear error."""
-    spec, at, frame = text.partition("@")
+    """The canonical ``POLICY[@SENSOR][#CONDITIONS]`` name, or one clear error."""
+    head, hashed, conditions = text.partition("#")
+    if hashed:
+        with_variant(text, DEFAULT)  # one clear error for a bad condition
+    spec, at, frame = head.partition("@")
     if at:
         try:
             sensor, segmentation, pose = frame_options(frame)
@@ -392,7 +476,8 @@ def _policy_name(text: str) -> str:
             raise CliError(f"--policies: {text!r}: {exc}") from None
         frame = sensor + "".join(f"+{x}" for x in (segmentation, pose)
                                  if x not in ("simulator", "level"))
-    return str(parse_spec(spec)) + (f"@{frame}" if at else "")
+    return str(parse_spec(spec)) + (f"@{frame}" if at else "") + \
+        (f"#{conditions}" if hashed else "")
 
 
 def _int_list(text: str, name: str) -> list[int]:
@@ -418,8 +503,10 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_config_argument(parser)
     parser.add_argument("--preset", choices=sorted(PRESETS),
-                        help="the paper's experiment: table1 (DARSS, baseline, oracle) or "
-                             "table2 (the ablations)")
+                        help="the paper's experiment: table1 (DARSS, baseline, oracle, "
+                             "MCTSSS), table2 (the ablations), sensitivity (V and the target's "
+                             "aspect ratio), density (table2 at three floor covers), noise, "
+                             "perception")
     parser.add_argument("--policies", help="comma-separated policy names, e.g. darss,baseline")
     parser.add_argument("--objects", help="comma-separated object counts, e.g. 6,8,10")
     parser.add_argument("--trials", type=int, help="episodes per policy and object count")

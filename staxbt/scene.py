@@ -38,7 +38,7 @@ from staxbt.render.images import depth_to_rgb, save_png, segmentation_to_rgb, si
 from staxbt.render.observation import Observation, observe_state
 from staxbt.render.renderer import target_visibility, visibility_for
 from staxbt.render.sensor import Sensor, depth_metres
-from staxbt.world.generate import generate_scenes
+from staxbt.world.generate import floor_cover, generate_scenes
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene, load_scene, load_scenes, save_scenes
 
@@ -55,7 +55,10 @@ def _generate(args: argparse.Namespace, config: Config) -> int:
     scenes = generate_scenes(args.objects, args.count, args.seed, config,
                              visibility_for(config))
     save_scenes(args.out, scenes)
-    print(f"wrote {len(scenes)} scene(s) with {args.objects} objects to {args.out}")
+    cover = [floor_cover(s.state) for s in scenes]
+    print(f"wrote {len(scenes)} scene(s) with {args.objects} objects to {args.out}; the "
+          f"occluders cover {100 * sum(cover) / len(cover):.1f} % of the floor on average "
+          f"({100 * min(cover):.1f} to {100 * max(cover):.1f} %)")
     return 0
 
 

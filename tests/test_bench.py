@@ -88,3 +88,31 @@ def test_a_policy_names_its_sensor_and_the_table_adds_true_success(tmp_path):
 def test_an_unknown_sensor_is_refused(tmp_path, capsys):
     assert main(["--policies", "darss@kinect", "--objects", "6", "--out", str(tmp_path)]) == 2
     assert "unknown sensor model 'kinect'" in capsys.readouterr().err
+
+
+def test_conditions_regenerate_the_shelves_and_the_rows_account_for_every_step(tmp_path):
+    assert main(["--policies", "darss,darss#V=0.7,darss#size=1.5", "--objects", "10",
+                 "--trials", "3", "--workers", "1", "--out", str(tmp_path)]) == 0
+    rows = read_rows(tmp_path / "trials.csv")
+    by = {(r["policy"], r["scene_index"]): r for r in rows}
+    for i in ("0", "1", "2"):
+        base, low, big = by[("darss", i)], by[("darss#V=0.7", i)], by[("darss#size=1.5", i)]
+        # V does not change the shelf; a larger size makes another, more crowded one.
+        assert base["floor_cover"] == low["floor_cover"]
+        assert float(big["floor_cover"]) > float(base["floor_cover"])
+        for r in (base, low, big):
+            assert int(r["attempted_actions"]) >= int(r["steps"]) + int(r["refused_attempts"])
+            assert int(r["blocked"]) <= int(r["steps"])
+            assert all(int(r[k]) == 0 for k in ("knocked", "toppled", "suction_lost",
+                                               "off_support", "kinematic_failures"))  # foss
+    table = (tmp_path / "table.md").read_text()
+    assert "| darss#size=1.5 | SR |" in table and "Refused / blocked" in table
+    assert "| Floor |" in table
+
+
+@pytest.mark.parametrize("label", ["darss#V=1.5", "darss#target=3", "darss#size=9",
+                                   "darss#speed=2", "darss#V=fast"])
+def test_bad_conditions_are_one_clear_error(tmp_path, label, capsys):
+    assert main(["--policies", label, "--objects", "6", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and label in err and "Traceback" not in err

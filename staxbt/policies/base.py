@@ -121,4 +121,4 @@ def make_policy(spec: str | PolicySpec, config: Config, camera: Camera) -> Polic
 
 def _load_builtins() -> None:
     # The policy modules register themselves on import; import them on first use.
-    from staxbt.policies import baseline, darss, mctsss, oracle  # noqa: F401
+    from staxbt.policies import baseline, darss, mctsss, oracle, reveal  # noqa: F401

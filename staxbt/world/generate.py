@@ -22,6 +22,8 @@ import random
 from collections.abc import Callable
 from dataclasses import replace
 
+import numpy as np
+
 from staxbt.config import Config
 from staxbt.world.geometry import Prism, footprints_overlap
 from staxbt.world.objects import FLOOR, ShelfObject
@@ -88,6 +90,29 @@ def generate_scene(n_objects: int, seed: int, config: Config, visibility: Visibi
         f"could not place {n_objects} objects with the target fully hidden in {max_attempts} "
         f"attempts (scene seed {seed}): the shelf is too small for this many objects of these "
         f"sizes, or the target cannot be hidden")
+
+
+_COVER_STEP = 0.001  # m: the grid floor cover is counted on
+
+
+def floor_cover(state: ShelfState) -> float:
+    """The share of the shelf floor under some occluder's footprint (their union, on a 1 mm
+    grid; a stacked object's footprint lies over its support's, so it adds little)."""
+    (x0, x1), (y0, y1) = state.shelf.x_range, state.shelf.y_range
+    xs = np.arange(x0 + _COVER_STEP / 2, x1, _COVER_STEP)
+    ys = np.arange(y0 + _COVER_STEP / 2, y1, _COVER_STEP)
+    covered = np.zeros((len(ys), len(xs)), bool)
+    for o in state.objects:
+        p = o.prism
+        cols = slice(*np.searchsorted(xs, [p.x0, p.x1], side="left"))
+        rows = slice(*np.searchsorted(ys, [p.y0, p.y1], side="left"))
+        if p.circle:  # the grid points of the bounding box that lie in the circle
+            cx, cy = p.centre
+            gx, gy = np.meshgrid(xs[cols], ys[rows])
+            covered[rows, cols] |= np.hypot(gx - cx, gy - cy) <= p.radius
+        else:
+            covered[rows, cols] = True
+    return float(covered.mean())
 
 
 def generate_scenes(n_objects: int, count: int, seed: int, config: Config,
