@@ -17,6 +17,7 @@ from staxbt.world.scene import Scene, save_scenes
 from helpers import box, generated, make_state, target_at
 
 MCTSSS_TREE = DEFAULT_TREE.parent / "stax_ray_mctsss.xml"
+REVEAL_TREE = DEFAULT_TREE.parent / "stax_ray_reveal.xml"
 
 
 class FlakyArm(FossRobot):
@@ -181,7 +182,7 @@ def test_debug_views(tmp_path, capsys):
     assert debug_main([str(tmp_path / "none.mcap")]) == 2
 
 
-@pytest.mark.parametrize("tree", [DEFAULT_TREE, MCTSSS_TREE])
+@pytest.mark.parametrize("tree", [DEFAULT_TREE, MCTSSS_TREE, REVEAL_TREE])
 def test_the_shipped_trees_are_valid(tree, capsys):
     assert trees_main(["check", str(tree)]) == 0
     assert "valid" in capsys.readouterr().out
@@ -229,3 +230,15 @@ def test_a_subtrees_literal_reaches_it_in_a_trial(tmp_path):
                             record=tmp_path / "t.mcap")
     assert not result.success and result.failure == "literal reason"
     assert read_recording(tmp_path / "t.mcap").start["tree_xml"] == tree
+
+
+def test_the_reveal_tree_and_the_episode_runner_agree():
+    from staxbt.episode import run_trial
+
+    for scene in generated(8, 2, 12):
+        by_tree = run_tree_trial(FossRobot(DEFAULT, scene), DEFAULT, scene, REVEAL_TREE,
+                                 horizon=DEFAULT.horizon(8), seed=scene.seed)
+        by_runner = run_trial(scene, "reveal", DEFAULT)
+        assert (by_tree.success, by_tree.steps) == (by_runner.success, by_runner.steps)
+        assert [r.action for r in by_tree.reports] == \
+               [r.action.describe() for r in by_runner.records]

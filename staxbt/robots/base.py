@@ -80,7 +80,8 @@ class Outcome:
 
     @property
     def executed(self) -> bool:
-        """The world changed as a result (possibly not as intended)."""
+        """A step was made: the robot acted (the world may have changed, not as intended, or
+        not at all when the move was blocked)."""
         return self.status not in ("refused", KINEMATIC_FAILURE)
 
     @property

@@ -1,0 +1,84 @@
+"""REVEAL, the project's own policy: it clears a row that blocks a partly seen target, where
+DARSS's column support cannot tell the freeing move from any other."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from staxbt.actions.generate import generate_actions
+from staxbt.actions.planning import scene_from_belief
+from staxbt.config import DEFAULT
+from staxbt.episode import run_episode
+from staxbt.perception.belief import perceive
+from staxbt.policies.base import make_policy
+from staxbt.policies.darss import support_reduction
+from staxbt.render.camera import Camera
+from staxbt.robots.foss import FossRobot
+from staxbt.world.scene import Scene
+
+from helpers import box, generated, make_state, observe, target_at
+
+CAMERA = Camera.from_config(DEFAULT.camera)
+FREEING = {"front", "left"}  # the moves that let the middle box be moved
+
+
+def _row_blockage():
+    """The target peeks out behind the middle box, which can be neither lifted (a tall thin
+    box stands in front of it, the ceiling too low to carry it over) nor pushed (the left box
+    touches it; pushing it +x covers the target more). The front box, off to the left, hides
+    none of the target's columns: the paper's multi-blockage."""
+    return make_state([box("middle", (0.12, 0.08, 0.15), (0.0, -0.1, 0.0)),
+                       box("left", (0.18, 0.08, 0.15), (-0.15, -0.1, 0.0)),
+                       box("front", (0.06, 0.04, 0.34), (-0.03, 0.1, 0.0)),
+                       box("distract", (0.08, 0.08, 0.1), (-0.3, 0.15, 0.0))],
+                      target=target_at(0.06, -0.2))
+
+
+def test_on_a_row_blockage_reveal_frees_the_blocked_box_first():
+    state = _row_blockage()
+    belief = perceive(observe(state), DEFAULT)
+    assert belief.target_seen and belief.visibility < DEFAULT.episode.visibility_threshold
+    actions = generate_actions(scene_from_belief(belief), DEFAULT, CAMERA)
+    assert "middle" not in {a.object_id for a in actions}  # blocked now
+    # DARSS scores every freeing move zero: no better than moving the distractor.
+    darss = support_reduction(belief, actions)
+    freeing = [s for a, s in zip(actions, darss, strict=True) if a.object_id in FREEING]
+    distract = [s for a, s in zip(actions, darss, strict=True) if a.object_id == "distract"]
+    assert max(freeing) == pytest.approx(0.0) and max(distract) == pytest.approx(0.0)
+    ranked = make_policy("reveal", DEFAULT, CAMERA).rank(belief)
+    assert ranked[0].object_id in FREEING
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reveal_clears_the_row_in_two_steps_whatever_the_seed(seed):
+    robot = FossRobot(DEFAULT, Scene(_row_blockage(), seed))
+    result = run_episode(robot, make_policy("reveal", DEFAULT, CAMERA), DEFAULT, 8, seed=seed)
+    assert result.success and result.steps == 2
+
+
+def test_reveal_reads_the_belief_alone_and_ranks_every_generated_action():
+    for scene in generated(10, 4, 3):
+        belief = perceive(observe(scene.state), DEFAULT)
+        policy = make_policy("reveal", DEFAULT, CAMERA)
+        policy.reset(truth=None, seed=1)
+        ranked = policy.rank(belief)
+        generated_actions = generate_actions(scene_from_belief(belief), DEFAULT, CAMERA)
+        assert sorted(map(repr, ranked)) == sorted(map(repr, generated_actions))
+        again = make_policy("reveal", DEFAULT, CAMERA)
+        again.reset(truth=None, seed=1)
+        assert again.rank(belief) == ranked  # the same seed, the same ranking
+
+
+def test_a_first_move_that_shows_more_of_the_possible_poses_ranks_higher():
+    # Nothing of the target is seen: the wide box hides far more of the shelf than the
+    # narrow one, and taking it away shows more of the possible poses.
+    state = make_state([box("wide", (0.3, 0.06, 0.12), (-0.15, 0.0, 0.0)),
+                        box("narrow", (0.06, 0.06, 0.12), (0.25, 0.0, 0.0))],
+                       target=target_at(-0.15, -0.2))
+    belief = perceive(observe(state), DEFAULT)
+    assert not belief.target_seen
+    ranked = make_policy("reveal", DEFAULT, CAMERA).rank(belief)
+    firsts = [a.object_id for a in ranked]
+    assert firsts[0] == "wide"
+    assert np.argmax(np.array(firsts) == "narrow") > 0
