@@ -1,10 +1,12 @@
-"""Decision time per step of DARSS and MCTSSS(2, 500) against object count (the paper's Fig. 4).
+"""Decision time per step of DARSS, MCTSSS(2, 500) and REVEAL against object count (the paper's
+Fig. 4).
 
     python benchmarks/bench_decision.py [--scenes 10] [--out docs/decision_time.png]
 
 One core. A decision is what a step costs before the robot moves: the belief update
 (perception and occupancy) plus the policy's ranking, measured on each scene's first
-observation. Goals at 16 objects: DARSS <= 50 ms; MCTSSS <= 1 s and <= 5x DARSS.
+observation. Goals at 16 objects: DARSS <= 50 ms; MCTSSS <= 1 s and <= 5x DARSS; REVEAL
+<= 0.5 s.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from staxbt.render.observation import observe_state  # noqa: E402
 from staxbt.render.renderer import visibility_for  # noqa: E402
 from staxbt.world.generate import generate_scenes  # noqa: E402
 
-POLICIES = ("darss", "mctsss:k=2,m=500")
+POLICIES = ("darss", "mctsss:k=2,m=500", "reveal")
 
 
 def decision_seconds(policy: str, observation, camera: Camera) -> float:
@@ -56,11 +58,12 @@ def main() -> None:
             times = [decision_seconds(policy, o, camera) for o in observations]
             table[policy].append(statistics.mean(times))
     print(f"mean decision time per step, one core, {args.scenes} scenes per count")
-    print("| objects | " + " | ".join(POLICIES) + " | ratio |")
-    print("|---|---|---|---|")
+    print("| objects | " + " | ".join(POLICIES) + " | MCTSSS / DARSS |")
+    print("|---|---|---|---|---|")
     for k, n in enumerate(counts):
-        d, m = table[POLICIES[0]][k], table[POLICIES[1]][k]
-        print(f"| {n} | {1000 * d:.0f} ms | {1000 * m:.0f} ms | {m / d:.1f}x |")
+        times = [table[p][k] for p in POLICIES]
+        print(f"| {n} | " + " | ".join(f"{1000 * t:.0f} ms" for t in times)
+              + f" | {times[1] / times[0]:.1f}x |")
     if args.out:
         import matplotlib
 

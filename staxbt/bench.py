@@ -74,7 +74,7 @@ COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps
            *PHYSICAL]
 
 PRESETS = {
-    "table1": {"policies": "darss,baseline,oracle,mctsss:k=2,m=500",
+    "table1": {"policies": "darss,baseline,oracle,mctsss:k=2,m=500,reveal",
                "objects": "6,8,10,12,14,16", "trials": 100},
     "table2": {"policies": "dar,dar-destacked,darss-no-destack,darss-no-stack,darss",
                "objects": "6,8,10,12,14,16,20", "trials": 100},
@@ -361,9 +361,11 @@ def _accounting(cell: list[dict]) -> dict:
     if any(r.get("blocked") in (None, "") for r in cell):
         return {}  # rows of a run before this accounting
     total = {k: sum(int(r[k]) for r in cell) for k in ("steps", "refused_attempts", "blocked")}
-    return {"all_steps": total["steps"], "refused": total["refused_attempts"],
-            "blocked": total["blocked"],
-            "floor": 100.0 * float(np.mean([float(r["floor_cover"]) for r in cell]))}
+    out = {"all_steps": total["steps"], "refused": total["refused_attempts"],
+           "blocked": total["blocked"]}
+    if all(r.get("floor_cover") not in (None, "") for r in cell):
+        out["floor"] = 100.0 * float(np.mean([float(r["floor_cover"]) for r in cell]))
+    return out
 
 
 def _switches(cell: list[dict]) -> dict:
