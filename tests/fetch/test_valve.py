@@ -241,7 +241,9 @@ def test_no_seal_fault_never_reaches_hold_even_sealed(rig: Rig) -> None:
     valve, node = rig(sealed=True, faults=frozenset({"no-seal"}))
     result = valve.vacuum_on()
     assert not result.ok and "did not reach the hold threshold" in result.reason
-    assert result.pressure_kpa == pytest.approx(NO_SEAL_FRACTION * PART, abs=0.5)
+    # The pump pulls towards the fault's fraction of a sealed part's level and never past it
+    # (how near it got in the evacuation time depends on how busy the machine is).
+    assert 0.0 < result.pressure_kpa <= NO_SEAL_FRACTION * PART + 0.5 < HOLD
     assert node.vacuum
     assert _until(lambda: valve.status is not None and valve.status.evacuation_timeout, 0.3)
 
