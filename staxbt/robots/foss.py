@@ -36,6 +36,8 @@ class FossRobot(ShelfRobot):
 
         physical = self.resolve(action)
         executed, prediction = guarded_move(physical, self.state, self.config)
+        if prediction.status == "blocked":  # a step: the tool meets what stops it
+            return Motion(action, plan=prediction)
         if not prediction.moved:  # as sim: a refusal is the plan's answer
             return self._record(physical, Outcome.of_move(prediction))
         failure = reachable(executed, self.state.get(physical.object_id), self.config)

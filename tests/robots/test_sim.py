@@ -19,7 +19,7 @@ from staxbt.motion.planner import KinematicFailure
 from staxbt.motion.tool import DEFAULT_TOOL, working_pose
 from staxbt.perception.belief import perceive
 from staxbt.policies.base import make_policy
-from staxbt.robots.base import Outcome
+from staxbt.robots.base import Motion, Outcome
 from staxbt.robots.foss import FossRobot
 from staxbt.robots.guarded import as_executed, guarded_move
 from staxbt.robots.reach import reachable
@@ -181,11 +181,16 @@ def test_a_push_whose_tool_cannot_get_in_is_a_blocked_step() -> None:
     push = Action("push", "a", dx=0.1)
     assert apply_action(state, push, CONFIG.actions).status == "done"  # the thin-blade model
     robot = _robot(state)
+    # A motion, not a planning answer: the tree's ExecuteMotion reports it as a step, as the
+    # episode runner counts it.
+    assert isinstance(robot.plan(push), Motion)
+    robot = _robot(state)
     outcome = robot.execute(push)
     assert outcome.status == "blocked" and outcome.blocked_by == "n" and outcome.executed
     assert "way in" in outcome.reason and robot.true_state() == state
     assert collide(outcome.felt, state.get("n").prism, 0.0)  # the tool felt n
     reach = FossRobot(CONFIG.with_overrides(motion={"foss_reach": True}), Scene(state))
+    assert isinstance(reach.plan(push), Motion)
     assert reach.execute(push).status == "blocked"
 
 

@@ -81,6 +81,15 @@ class _Execution:
     started: tuple[float, float] = (0.0, 0.0)  # wall and CPU clocks, for statistics only
 
 
+@dataclass(frozen=True)
+class _Blocked:
+    """A move the first-order model stops at its first contact, before its object moved: a
+    step whose outcome is known at planning (the arm is not moved for it)."""
+
+    requested: Action
+    outcome: Outcome
+
+
 @dataclass
 class _Reset:
     """The arm's way home, stepped like a motion."""
@@ -120,7 +129,7 @@ class SimRobot(ShelfRobot):
         self.action_wall_s: list[float] = []  # wall-clock seconds
         self.action_cpu_s: list[float] = []  # this process's CPU seconds
         self.sim_time = 0.0  # s of simulated time spent executing
-        self._run: _Execution | _Reset | None = None
+        self._run: _Execution | _Reset | _Blocked | None = None
 
     # --- the Robot interface -------------------------------------------------------------
 
@@ -136,6 +145,8 @@ class SimRobot(ShelfRobot):
         started = (time.perf_counter(), time.process_time())
         perceived, action = action, self.resolve(action)
         executed, prediction = guarded_move(action, self.state, self.config)
+        if prediction.status == "blocked":  # a step, as on foss: ExecuteMotion reports it
+            return Motion(perceived, plan=_Blocked(action, Outcome.of_move(prediction)))
         if not prediction.moved:
             return self._record(action, Outcome.of_move(prediction))
         if self.fail_plans > 0:
@@ -155,6 +166,9 @@ class SimRobot(ShelfRobot):
         """Begin executing a motion returned by :meth:`plan` (nothing moves until step())."""
         if self._run is not None:
             raise RuntimeError("start() while a motion runs")
+        if isinstance(motion.plan, _Blocked):
+            self._run = motion.plan
+            return
         if not isinstance(motion.plan, _Execution) or motion.plan.step:
             raise RuntimeError("start() needs a fresh motion from this robot's plan()")
         self._run = motion.plan
@@ -165,6 +179,9 @@ class SimRobot(ShelfRobot):
         run = self._run
         if run is None:
             raise RuntimeError("step() without a started motion")
+        if isinstance(run, _Blocked):
+            self._run = None
+            return self._record(run.requested, run.outcome)
         chunk = max(1, round(self.config.sim.step_chunk / self.world.dt))
         end = min(run.step + chunk, run.track.steps)
         for k in range(run.step, end):
