@@ -139,7 +139,8 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         start = time.perf_counter()
         blind = None
         try:
-            belief = perceive(robot.observe(), config, belief, felt=outcome.felt)
+            belief = perceive(robot.observe(), config, belief, felt=outcome.felt,
+                              blocked=action if outcome.status == "blocked" else None)
         except NoUsableDepthError as exc:
             blind = exc  # the step was made; what it did cannot be seen
         perceive_s = time.perf_counter() - start

@@ -351,6 +351,17 @@ class _Generator:
         return bool(np.any(self.all.z1[over] > support.outer.z1 + self.p.contact_tolerance))
 
 
+_SAME_SPOT = 0.01  # m: moves of one object to spots this close are the same move
+
+
+def _same_move(a: Action, b: Action) -> bool:
+    """``a`` repeats the blocked move ``b``: the same object, kind and support, its tool
+    bound for the same spot."""
+    return (a.object_id, a.kind, a.support) == (b.object_id, b.kind, b.support) and \
+        abs(a.q[0] + a.dx - b.q[0] - b.dx) < _SAME_SPOT and \
+        abs(a.q[1] + a.dy - b.q[1] - b.dy) < _SAME_SPOT
+
+
 def generate_actions(scene: PlanningScene, config: Config, camera: Camera,
                      kinds: ActionSet = FULL, only: set[str] | None = None) -> list[Action]:
     """Every action of the enabled kinds: pushes, then suction moves, object by object
@@ -364,6 +375,8 @@ def generate_actions(scene: PlanningScene, config: Config, camera: Camera,
             actions += gen.pushes(o)
         if kinds.suction:
             actions += gen.suction(o, kinds)
+    if scene.blocked:
+        actions = [a for a in actions if not any(_same_move(a, b) for b in scene.blocked)]
     bound = action_bound(len(scene.objects), config.actions.bins)
     if len(actions) > bound:
         raise AssertionError(f"{len(actions)} actions exceed the bound (2 + B) N + N^2 = {bound}")

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from staxbt.actions.prediction import View
 from staxbt.perception.belief import Belief
+from staxbt.world.action import Action
 from staxbt.world.geometry import Prism
 from staxbt.world.objects import FLOOR
 from staxbt.world.state import ShelfState
@@ -54,6 +55,7 @@ class PlanningScene:
     obstacle_ids: tuple[str, ...] = ()
     view: View | None = None  # the observation masks are predicted against
     redrawn: bool = False  # from a frame perception drew itself (Belief.redrawn)
+    blocked: tuple[Action, ...] = ()  # moves that met something (Belief.blocked)
 
 
 def scene_from_belief(belief: Belief) -> PlanningScene:
@@ -86,7 +88,8 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
     known = ([bound] if bound else []) + list(belief.felt)
     names = (["(target)"] if bound else []) + [f"(felt {k + 1})" for k in range(len(belief.felt))]
     return PlanningScene(tuple(out), tuple(known), tuple(names),
-                         view=View(obs.depth, obs.segmentation), redrawn=belief.redrawn)
+                         view=View(obs.depth, obs.segmentation), redrawn=belief.redrawn,
+                         blocked=belief.blocked)
 
 
 def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,

@@ -31,6 +31,9 @@ class Perceive(PortBehaviour):
              input_port("outcome", "Outcome", default="{outcome}",
                         description="the last step's outcome: where a blocked move met "
                         "something joins the belief"),
+             input_port("action", "Action", default="{action}",
+                        description="the last step's action: a blocked one is not proposed "
+                        "again"),
              output_port("error", "str", default="{failure}",
                          description="why the frame could not be used (no usable depth)"))
 
@@ -42,9 +45,11 @@ class Perceive(PortBehaviour):
         start = time.perf_counter()
         previous = self.get_optional("belief")
         outcome = self.get_optional("outcome")
+        blocked = self.get_optional("action") if getattr(outcome, "status", "") == "blocked" \
+            else None
         try:
             belief = perceive(self.context.robot.observe(), self.context.config, previous,
-                              felt=getattr(outcome, "felt", None))
+                              felt=getattr(outcome, "felt", None), blocked=blocked)
         except NoUsableDepthError as exc:  # the tree decides what to do about a blind frame
             self.set_output("error", str(exc))
             self.feedback_message = str(exc)

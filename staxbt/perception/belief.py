@@ -36,6 +36,7 @@ from staxbt.perception.tracking import Tracks, segment_chroma
 from staxbt.perception.visibility import target_mask, target_segments, visibility
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
+from staxbt.world.action import Action
 from staxbt.world.geometry import Prism, collide
 
 
@@ -55,6 +56,7 @@ class Belief:
     tracks: Tracks | None = None  # the objects' identities (RGB-D segmentation)
     target_bound: Prism | None = None  # where the seen target lies (OccupancyModel.bound)
     felt: tuple[Prism, ...] = ()  # where the tool met something no estimate explains
+    blocked: tuple[Action, ...] = ()  # moves that met something: not to be proposed again
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -89,10 +91,11 @@ class Belief:
 
 
 def perceive(observation: Observation, config: Config, previous: Belief | None = None,
-             felt: Prism | None = None) -> Belief:
+             felt: Prism | None = None, blocked: Action | None = None) -> Belief:
     """The belief after ``observation``; ``previous`` carries the occupancy history, the
     objects' identities and what the tool felt; ``felt`` is where the last step's tool met
-    something (a blocked move)."""
+    something, ``blocked`` the move that met it (not proposed again: where the estimates are
+    wrong, it would be blocked again)."""
     frame, config, rectified, backs = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame
@@ -126,7 +129,13 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                   objects=objects, target_mask=mask, visibility=visibility(mask, pixels_alone),
                   occupancy=MappingProxyType(occupancy), memory=MappingProxyType(memory),
                   target_ratio=ratio, delivered=observation if frame is not observation else None,
-                  tracks=tracks, target_bound=bound, felt=touched)
+                  tracks=tracks, target_bound=bound, felt=touched,
+                  blocked=_once((*(previous.blocked if previous else ()),
+                                 *([blocked] if blocked else []))))
+
+
+def _once(actions: tuple[Action, ...]) -> tuple[Action, ...]:
+    return tuple(dict.fromkeys(actions))
 
 
 def _unexplained(felt: tuple[Prism, ...], seen: list[Prism], config: Config) -> tuple[Prism, ...]:
