@@ -120,3 +120,18 @@ def test_episodes_never_repeat_a_blocked_action():
         result = run_episode(robot, policy, DEFAULT, 40, seed=scene.seed or 0)
         blocked = [r.action for r in result.records if r.outcome.status == "blocked"]
         assert len(blocked) == len(set(blocked)), [a.describe() for a in blocked]
+
+
+def test_a_blocked_move_is_not_proposed_again_even_where_the_estimates_explain_it():
+    # With RGB-D segmentation a move can be blocked by a seen object whose estimate is off;
+    # the felt volume then lies in that estimate and goes, but the move must not come back.
+    scene = generated(10, 1, 4)[0]
+    frame = observe(scene.state)
+    belief = perceive(frame, DEFAULT)
+    actions = generate_actions(scene_from_belief(belief), DEFAULT, CAMERA)
+    blocked = actions[0]
+    after = perceive(frame, DEFAULT, belief, blocked=blocked)
+    again = generate_actions(scene_from_belief(after), DEFAULT, CAMERA)
+    assert blocked not in again and after.blocked == (blocked,)
+    assert [a for a in actions if a.object_id != blocked.object_id] == \
+        [a for a in again if a.object_id != blocked.object_id]
