@@ -56,7 +56,7 @@ from staxbt.cli import (
     register_bad_input,
     run_cli,
 )
-from staxbt.config import CAMERA_POSES, DEFAULT, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Config
+from staxbt.config import CAMERA_POSES, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Config
 from staxbt.episode import EpisodeResult, run_trial
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
@@ -465,11 +465,11 @@ def split_policies(text: str) -> list[str]:
     return out
 
 
-def _policy_name(text: str) -> str:
+def _policy_name(text: str, config: Config) -> str:
     """The canonical ``POLICY[@SENSOR][#CONDITIONS]`` name, or one clear error."""
     head, hashed, conditions = text.partition("#")
     if hashed:
-        with_variant(text, DEFAULT)  # one clear error for a bad condition
+        with_variant(text, config)  # one clear error for a bad condition
     spec, at, frame = head.partition("@")
     if at:
         try:
@@ -531,7 +531,7 @@ def _main(args: argparse.Namespace) -> int:
     policies_text = args.policies or preset.get("policies")
     if not policies_text:
         raise CliError("give --preset, or --policies (and --objects or --scenes)")
-    policies = [_policy_name(p) for p in split_policies(policies_text)]
+    policies = [_policy_name(p, config) for p in split_policies(policies_text)]
     trials = args.trials if args.trials is not None else preset.get("trials", 100)
     if trials > LIMITS.trials or args.workers > LIMITS.workers:
         raise CliError(f"--trials must be at most {LIMITS.trials} and --workers at most "

@@ -73,10 +73,11 @@ def outcome_probabilities(prefixes: dict[float, np.ndarray], columns: tuple[int,
     return p1, p2, 1.0 - p1 - p2
 
 
-def predicted_images(depth: np.ndarray, segmentation: np.ndarray, label: int, moved: Prism,
-                     outcome: int, camera: Camera, background: np.ndarray,
+def predicted_images(depth: np.ndarray, segmentation: np.ndarray, label: int,
+                     moved: Prism | None, outcome: int, camera: Camera, background: np.ndarray,
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Depth and segmentation after moving object ``label`` to ``moved`` (outcome 2 or 3)."""
+    """Depth and segmentation after moving object ``label`` to ``moved`` (outcome 2 or 3;
+    ``None``: taken out of view)."""
     depth = depth.astype(np.float64, copy=True)
     seg = segmentation.copy()
     old = seg == label
@@ -86,7 +87,7 @@ def predicted_images(depth: np.ndarray, segmentation: np.ndarray, label: int, mo
     else:
         depth[old] = (depth[old] + background[old]) / 2
         seg[old] = PHANTOM
-    hit = cast_prism(moved, camera)
+    hit = None if moved is None else cast_prism(moved, camera)
     if hit is not None:
         rows, cols = slice(hit.r0, hit.r1), slice(hit.c0, hit.c1)
         nearer = hit.depth < depth[rows, cols]

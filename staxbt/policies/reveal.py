@@ -52,8 +52,7 @@ def after_move(node: Node, label: int, before: PlanningObject,
     pixels show the empty shelf."""
     problem = node.problem
     moved = None if action is None else before.inner.shifted(action.dx, action.dy, action.dz)
-    far = before.inner.shifted(0.0, 100.0, 0.0)  # behind the camera: casts no pixel
-    depth, seg = predicted_images(node.depth, node.segmentation, label, moved or far, 2,
+    depth, seg = predicted_images(node.depth, node.segmentation, label, moved, 2,
                                   problem.camera, problem.background)
     cols = np.flatnonzero((depth != node.depth).any(axis=0))
     view = node.model.changed_view(node.view, depth, cols)
@@ -108,7 +107,6 @@ class Reveal(PolicyBase):
         self._remembered: dict[str, Prism] = {}
         self._promised: np.ndarray | None = None  # what the last best move was to show
         self._futile: np.ndarray | None = None
-        self._shows: np.ndarray | None = None
 
     def _behind(self, belief: Belief, background: np.ndarray) -> np.ndarray:
         """The empty shelf's depth with the objects seen earlier and hidden now drawn in:
@@ -155,26 +153,24 @@ class Reveal(PolicyBase):
         ratio = belief.target_ratio
         alive = self._countable(self._possible(root, ratio))
         darss = support_reduction(belief, actions)
-        self._promised, self._shows = None, None
+        shows = None
         if belief.target_seen:
             score = self._uncovering(scene, actions, darss, root, belief)
         else:
-            score = self._values(scene, actions, darss, root, alive, ratio)
+            score, shows = self._values(scene, actions, darss, root, alive, ratio)
         tie = self.ties().permutation(len(actions))
         order = np.lexsort((tie, -np.round(darss, 9), -np.round(score, 9)))
-        if self._shows is not None:
-            self._promised = self._shows[order[0]] > 0
+        self._promised = None if shows is None else shows[order[0]] > 0
         return [actions[i] for i in order]
 
     def _values(self, scene: PlanningScene, actions: list[Action], darss: np.ndarray,
-                root: Node, alive: np.ndarray, ratio: float) -> np.ndarray:
+                root: Node, alive: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
         """Each action's exposure plus gamma times the best a second move then adds, as
-        shares of the possible poses."""
+        shares of the possible poses, and the poses each action shows (actions x poses)."""
         objects = {o.id: o for o in scene.objects}
         shows = np.array([shown(alive, after_move(root, objects[a.object_id].label,
                                                   objects[a.object_id], a), ratio)
                           for a in actions], np.float32)
-        self._shows = shows
         first = shows.sum(axis=1)
         # second[b, a]: what action b shows of what action a left hidden.
         second = first[:, None] - shows @ shows.T
@@ -185,7 +181,7 @@ class Reveal(PolicyBase):
             rest = alive & (shows[i] == 0)
             best[i] = max([best[i], *(shown(rest, after_move(node, p.label, p), ratio).sum()
                                       for p in freed)])
-        return (first + self.param("gamma") * best) / max(int(alive.sum()), 1)
+        return (first + self.param("gamma") * best) / max(int(alive.sum()), 1), shows
 
     def _uncovering(self, scene: PlanningScene, actions: list[Action], darss: np.ndarray,
                     root: Node, belief: Belief) -> np.ndarray:
