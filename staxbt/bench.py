@@ -60,13 +60,14 @@ from staxbt.config import CAMERA_POSES, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Co
 from staxbt.episode import EpisodeResult, run_trial
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
+from staxbt.robots.base import PHYSICAL_OUTCOMES
 from staxbt.world.generate import floor_cover, generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scenes
 
 register_bad_input(PolicyError)
 
-# The physical outcomes of a step a robot made (robots.base.OUTCOME_STATUSES), one column each.
-PHYSICAL = ["knocked", "toppled", "suction_lost", "off_support"]
+# The physical outcomes of a step a robot made, one column each.
+PHYSICAL = list(PHYSICAL_OUTCOMES)
 COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps",
            "mean_decision_s", "failure_reason", "final_visibility", "refused_attempts",
            "max_decision_s", "true_success", "true_final_visibility", "wall_s",

@@ -44,8 +44,9 @@ if TYPE_CHECKING:  # the arm model loads SAPIEN, which plain foss never needs
 # on the Fetch, "aborted" (a tolerance violation), "preempted" and "run_stopped" stop the arm
 # mid-motion.
 KINEMATIC_FAILURE = "kinematic_failure"
-OUTCOME_STATUSES = ("done", "stopped", "blocked", "refused", KINEMATIC_FAILURE, "suction_lost",
-                    "toppled", "knocked", "off_support", "aborted", "preempted", "run_stopped")
+PHYSICAL_OUTCOMES = ("knocked", "toppled", "suction_lost", "off_support")
+OUTCOME_STATUSES = ("done", "stopped", "blocked", "refused", KINEMATIC_FAILURE,
+                    *PHYSICAL_OUTCOMES, "aborted", "preempted", "run_stopped")
 
 
 class RobotFault(RuntimeError):  # noqa: N818 - a fault, as robotics calls it
