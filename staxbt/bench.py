@@ -57,7 +57,7 @@ from staxbt.cli import (
     run_cli,
 )
 from staxbt.config import CAMERA_POSES, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Config
-from staxbt.episode import EpisodeResult, run_trial
+from staxbt.episode import BENCH_ROBOTS, EpisodeResult, run_trial
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
 from staxbt.robots.base import PHYSICAL_OUTCOMES
@@ -72,7 +72,7 @@ COLUMNS = ["policy", "n_objects", "scene_index", "scene_seed", "success", "steps
            "mean_decision_s", "failure_reason", "final_visibility", "refused_attempts",
            "max_decision_s", "true_success", "true_final_visibility", "wall_s",
            "identity_switches", "floor_cover", "attempted_actions", "kinematic_failures", "blocked",
-           *PHYSICAL]
+           *PHYSICAL, "robot"]
 
 PRESETS = {
     "table1": {"policies": "darss,baseline,oracle,mctsss:k=2,m=500,reveal",
@@ -114,8 +114,10 @@ class Job:
 _WORKER: dict = {}
 
 
-def _init_worker(config: Config, seed: int, scenes: dict[int, list[Scene]] | None) -> None:
-    _WORKER.update(config=config, seed=seed, scenes=scenes, visibility=visibility_for(config))
+def _init_worker(config: Config, seed: int, scenes: dict[int, list[Scene]] | None,
+                 robot: str = "foss") -> None:
+    _WORKER.update(config=config, seed=seed, scenes=scenes, visibility=visibility_for(config),
+                   robot=robot)
 
 
 def _scene(n: int, index: int, config: Config) -> Scene:
@@ -200,7 +202,7 @@ def _run(job: Job) -> dict:
     # The scene is the same for every sensor: generated from the config without it.
     scene = _scene(job.n_objects, job.index, conditions)
     policy, config = with_sensor(framed, conditions)
-    result = run_trial(scene, policy, config)
+    result = run_trial(scene, policy, config, robot_name=_WORKER.get("robot", "foss"))
     times = result.decision_times
     return {"policy": job.policy, "n_objects": job.n_objects, "scene_index": job.index,
             "scene_seed": "" if scene.seed is None else scene.seed,
@@ -216,7 +218,7 @@ def _run(job: Job) -> dict:
             "wall_s": f"{time.perf_counter() - start:.3f}",
             "identity_switches": "" if result.identity_switches is None
             else result.identity_switches, "floor_cover": f"{floor_cover(scene.state):.4f}",
-            **accounting(result)}
+            **accounting(result), "robot": _WORKER.get("robot", "foss")}
 
 
 def accounting(result: EpisodeResult) -> dict[str, int]:
@@ -255,7 +257,7 @@ def _drop_torn_line(path: Path) -> None:
 def _manifest(args: argparse.Namespace, config: Config) -> dict:
     digest = hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()
     return {"seed": args.seed, "scenes": str(args.scenes) if args.scenes else None,
-            "config_sha256": digest[:16], "columns": len(COLUMNS)}
+            "config_sha256": digest[:16], "columns": len(COLUMNS), "robot": args.robot}
 
 
 def _check_manifest(out: Path, manifest: dict) -> None:
@@ -290,7 +292,7 @@ def _progress(total: int, done: int):
 
 
 def run_jobs(jobs: list[Job], out: Path, config: Config, seed: int,
-             scenes: dict[int, list[Scene]] | None, workers: int) -> None:
+             scenes: dict[int, list[Scene]] | None, workers: int, robot: str = "foss") -> None:
     """Run the jobs not yet in trials.csv, appending each row as it finishes."""
     path = out / "trials.csv"
     _drop_torn_line(path)
@@ -302,7 +304,7 @@ def run_jobs(jobs: list[Job], out: Path, config: Config, seed: int,
         writer = csv.DictWriter(handle, COLUMNS)
         if new_file:
             writer.writeheader()
-        for row in _results(todo, config, seed, scenes, workers):
+        for row in _results(todo, config, seed, scenes, workers, robot):
             writer.writerow(row)
             handle.flush()
             os.fsync(handle.fileno())
@@ -312,13 +314,14 @@ def run_jobs(jobs: list[Job], out: Path, config: Config, seed: int,
         bar.close()
 
 
-def _results(todo: list[Job], config: Config, seed: int, scenes, workers: int) -> Iterable[dict]:
+def _results(todo: list[Job], config: Config, seed: int, scenes, workers: int,
+             robot: str = "foss") -> Iterable[dict]:
     if workers <= 1:
-        _init_worker(config, seed, scenes)
+        _init_worker(config, seed, scenes, robot)
         yield from map(_run, todo)
         return
     context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
-    with context.Pool(workers, _init_worker, (config, seed, scenes)) as pool:
+    with context.Pool(workers, _init_worker, (config, seed, scenes, robot)) as pool:
         yield from pool.imap_unordered(_run, todo, chunksize=1)
 
 
@@ -364,6 +367,11 @@ def _accounting(cell: list[dict]) -> dict:
     total = {k: sum(int(r[k]) for r in cell) for k in ("steps", "refused_attempts", "blocked")}
     out = {"all_steps": total["steps"], "refused": total["refused_attempts"],
            "blocked": total["blocked"]}
+    if all(r.get("robot") == "sim" for r in cell):  # what only an arm in physics has
+        out["attempted"] = sum(int(r["attempted_actions"]) for r in cell)
+        out["kinematic"] = sum(int(r["kinematic_failures"]) for r in cell)
+        out["physical"] = {k: sum(int(r[k]) for r in cell) for k in PHYSICAL}
+        out["step_s"] = sum(float(r["wall_s"]) for r in cell) / max(1, total["steps"])
     if all(r.get("floor_cover") not in (None, "") for r in cell):
         out["floor"] = 100.0 * float(np.mean([float(r["floor_cover"]) for r in cell]))
     return out
@@ -404,6 +412,8 @@ def table_markdown(summary: dict, policies: list[str], objects: list[int]) -> st
             lines.append("|  | Refused / blocked | " + " | ".join(
                 f"{c['refused']} / {c['blocked']} of {c['all_steps']}" if c and "blocked" in c
                 else "" for c in cells) + " |")
+        if any(c and "kinematic" in c for c in cells):
+            lines += _physics_lines(cells)
         lines.append("|  | Decision | " + " | ".join(secs) + " |")
         if any(c and "floor" in c for c in cells):
             lines.append("|  | Floor | " + " | ".join(
@@ -415,10 +425,31 @@ def table_markdown(summary: dict, policies: list[str], objects: list[int]) -> st
             f"episodes; Refused / blocked: attempts refused before anything moved, and steps "
             f"that met something the plan did not contain (a push stopped short included), "
             f"of all steps of the cell's episodes; Decision: mean perception + ranking time "
-            f"per step; Floor: the occluders' mean floor cover; ID switches: mean "
+            f"per step; Floor: the occluders' mean floor cover; in physics (``--robot sim``), "
+            f"Kinematic failures: attempts the arm could not plan (retries included), of all "
+            f"attempts; Knocked ... off support: steps with that physical outcome, of all "
+            f"steps; Wall / step: the episodes' wall-clock time per step; ID switches: mean "
             f"identity switches per episode (RGB-D segmentation). Trials per cell: "
             f"{', '.join(map(str, trials))}.\n")
     return "\n".join(lines) + "\n" + note
+
+
+def _physics_lines(cells: list[dict | None]) -> list[str]:
+    """The rows of a run in physics: kinematic failures of the attempts, each physical
+    outcome's share of the steps, and the wall time per step."""
+    def row(label: str, text) -> str:
+        return f"|  | {label} | " + " | ".join(text(c) if c and "kinematic" in c else ""
+                                               for c in cells) + " |"
+
+    def share(c: dict, k: str) -> str:
+        return f"{100 * c['physical'][k] / max(1, c['all_steps']):.1f}%"
+
+    return [row("Kinematic failures", lambda c: f"{c['kinematic']} of {c['attempted']} "
+                f"({100 * c['kinematic'] / max(1, c['attempted']):.1f}%)"),
+            row("Knocked / toppled", lambda c: f"{share(c, 'knocked')} / {share(c, 'toppled')}"),
+            row("Lost / off support", lambda c: f"{share(c, 'suction_lost')} / "
+                f"{share(c, 'off_support')}"),
+            row("Wall / step", lambda c: f"{c['step_s']:.2f} s")]
 
 
 def plot(summary: dict, policies: list[str], objects: list[int], path: Path) -> None:
@@ -517,6 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenes", type=Path, help="read scenes from a .jsonl instead")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="parallel processes (default: all cores)")
+    parser.add_argument("--robot", choices=BENCH_ROBOTS, default="foss",
+                        help="foss: the first-order simulator (the paper's tables); sim: the "
+                             "SAPIEN physics with the Fetch arm (slower: seconds per step)")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     return parser
 
@@ -555,7 +589,7 @@ def _main(args: argparse.Namespace) -> int:
     _check_manifest(args.out, _manifest(args, config))
     jobs = _jobs(policies, objects, trials, scenes)
     start = time.perf_counter()
-    run_jobs(jobs, args.out, config, args.seed, scenes, args.workers)
+    run_jobs(jobs, args.out, config, args.seed, scenes, args.workers, args.robot)
     elapsed = time.perf_counter() - start
     summary = summarise(read_rows(args.out / "trials.csv"), policies, objects)
     table = table_markdown(summary, policies, objects)

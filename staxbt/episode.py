@@ -115,10 +115,14 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
     """Run until visibility >= V (success), ``horizon`` steps or no feasible action."""
     truth = getattr(robot, "true_state", None)
     policy.reset(truth=truth, seed=seed)
+    pair(policy, robot)
+    heard = getattr(robot, "on_event", None)  # a robot that plans from the belief hears it
     threshold = config.episode.visibility_threshold
     start = time.perf_counter()
     try:
         belief: Belief = perceive(robot.observe(), config)
+        if heard is not None:
+            heard("belief", belief)
     except NoUsableDepthError as exc:
         return _scored(robot, EpisodeResult(False, failure_reason=str(exc)), threshold)
     result = EpisodeResult(False, initial_visibility=belief.visibility)
@@ -141,6 +145,8 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         try:
             belief = perceive(robot.observe(), config, belief, felt=outcome.felt,
                               blocked=action if outcome.status == "blocked" else None)
+            if heard is not None:
+                heard("belief", belief)
         except NoUsableDepthError as exc:
             blind = exc  # the step was made; what it did cannot be seen
         perceive_s = time.perf_counter() - start
@@ -154,6 +160,12 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
     result.success = belief.visibility >= threshold
     result.final_visibility = belief.visibility
     return _scored(robot, result, threshold)
+
+
+def pair(policy: PolicyBase, robot: Robot) -> None:
+    """Give ``policy`` the robot's filter of what its arm can make (if it has one), so that
+    the candidates it ranks are only those."""
+    policy.reach = getattr(robot, "reach_filter", None)
 
 
 def _scored(robot: Robot, result: EpisodeResult, threshold: float) -> EpisodeResult:
@@ -182,12 +194,23 @@ def _check(audit: IdentityAudit, robot: Robot, belief: Belief, result: EpisodeRe
     result.identity_switches = audit.switches
 
 
+BENCH_ROBOTS = ("foss", "sim")
+
+
 def run_trial(scene: Scene, policy: str | PolicySpec, config: Config,
-              horizon: int | None = None) -> EpisodeResult:
-    """One benchmark episode on ``foss``: the policy's preprocessing, then the episode."""
+              horizon: int | None = None, robot_name: str = "foss") -> EpisodeResult:
+    """One benchmark episode on ``robot_name`` (one of :data:`BENCH_ROBOTS`): the policy's
+    preprocessing, then the episode."""
     camera = Camera.from_config(config.camera)
     agent = make_policy(policy, config, camera)
     prepared = replace(scene, state=agent.preprocess(scene.state))
-    robot = FossRobot(config, prepared)
+    if robot_name == "sim":
+        from staxbt.robots.sim import SimRobot  # SAPIEN loads only for the physics
+
+        robot: Robot = SimRobot(config, prepared)
+    elif robot_name == "foss":
+        robot = FossRobot(config, prepared)
+    else:
+        raise ValueError(f"unknown robot {robot_name!r}: one of {', '.join(BENCH_ROBOTS)}")
     steps = config.horizon(scene.n_objects) if horizon is None else horizon
     return run_episode(robot, agent, config, steps, seed=scene.seed or 0)

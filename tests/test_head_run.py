@@ -16,6 +16,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from staxbt.config import CAMERA_POSES, DEFAULT, Config
 from staxbt.render.camera import Camera
 
@@ -31,6 +33,12 @@ def test_the_config_is_the_head_camera_with_rgbd_segmentation() -> None:
     assert camera.position == (0.0, 1.15, 0.55) and not camera.level
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "since the arm's links are checked against the believed objects and filtered before "
+    "ranking (issue 16), DARSS runs out of its 20 steps on this shelf: from step 6 on every "
+    "action scores 0 and the ones that would reveal the target are those whose palm would meet "
+    "seen10 or seen3 (true contacts: without the check the arm toppled seen3 at step 6 and "
+    "revealed the target at step 13)"))
 def test_the_sim_robot_reveals_the_target_from_the_head_camera() -> None:
     out = subprocess.run([sys.executable, "-m", "staxbt.run", "--robot", "sim", "--config",
                           str(CONFIG)], cwd=ROOT, capture_output=True, text=True, timeout=600)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from staxbt.config import Config
+from staxbt.episode import pair
 from staxbt.policies.base import PolicyBase, make_policy
 from staxbt.render.camera import Camera
 from staxbt.robots.base import Robot
@@ -48,5 +49,6 @@ class TrialContext:
         if spec not in self._policies:
             policy = make_policy(spec, self.config, self.camera)
             policy.reset(truth=getattr(self.robot, "true_state", None), seed=self.seed)
+            pair(policy, self.robot)
             self._policies[spec] = policy
         return self._policies[spec]

@@ -27,8 +27,15 @@ from xml.etree import ElementTree
 import numpy as np
 
 from staxbt.config import DEFAULT, Config, SimConfig
-from staxbt.motion.collision import LinkGeometry, PrimitiveBuilder, ShelfCollider, shelf_boxes
-from staxbt.motion.tool import working_pose
+from staxbt.motion.collision import (
+    LinkGeometry,
+    PrimitiveBuilder,
+    ShelfBox,
+    ShelfCollider,
+    shelf_boxes,
+)
+from staxbt.motion.hand import HAND_LINKS, Hand
+from staxbt.motion.tool import WORKING_ROTATION, working_pose
 
 with warnings.catch_warnings():
     # Rendering is never used here; SAPIEN warns at import when it finds no Vulkan driver.
@@ -47,6 +54,10 @@ BODY_LINKS = ("base_link", "torso_lift_link")  # fixed during a trial
 ARM_LINKS = ("shoulder_pan_link", "shoulder_lift_link", "upperarm_roll_link", "elbow_flex_link",
              "forearm_roll_link", "wrist_flex_link", "wrist_roll_link", "gripper_link",
              "bluction_link")
+# The links checked against the believed objects: all but the tool, whose contacts with them
+# are the first-order model's (the carried object's sweep, the tool's corridor) and the
+# physics' to judge — it is meant to touch the object it moves.
+OBJECT_LINKS = ARM_LINKS[:-1]
 
 # Home: the arm folded in front of the robot, the tool level and pointing at the shelf with the
 # TCP at HOME_TCP: 0.15 m in front of the opening and low, where the arm still has room, so
@@ -144,7 +155,9 @@ class FetchArm:
         boxes = shelf_boxes(config.shelf, config.sim.shelf_elevation)
         self.collider = ShelfCollider([self._geometry(n) for n in ARM_LINKS], boxes)
         self._body_collider = ShelfCollider([self._geometry(n) for n in BODY_LINKS], boxes)
+        self._object_links = [self._geometry(n) for n in OBJECT_LINKS]
         self.home = self._find_home()
+        self.hand = self._hand()
 
     def _find_home(self) -> np.ndarray:
         """The home configuration for this placement (HOME_Q if IK cannot place HOME_TCP)."""
@@ -193,11 +206,38 @@ class FetchArm:
         self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
         return {name: self.base_pose @ self._link_matrix(i) for name, i in self._link_index.items()}
 
+    def poses_of(self, q: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+        """The poses (len(names), 4, 4) of the named links in the shelf frame at ``q``."""
+        self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
+        return self.base_pose @ np.array([self._link_matrix(self._link_index[n])
+                                          for n in names])
+
     def shelf_contact(self, q: np.ndarray) -> tuple[str, str] | None:
         """(arm link, shelf part) of a contact between the moving arm and the shelf, or None."""
         self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
         poses = np.array([self._link_matrix(i) for i in self._arm_links])
         return self.collider.first_hit(self.base_pose @ poses)
+
+    def object_collider(self, boxes: list[ShelfBox]) -> ShelfCollider:
+        """A collider of the arm's links (the tool excepted, :data:`OBJECT_LINKS`) against
+        ``boxes``: the objects as the robot believes them."""
+        return ShelfCollider(self._object_links, boxes)
+
+    def contact(self, q: np.ndarray, objects: ShelfCollider | None = None,
+                ) -> tuple[str, str, bool] | None:
+        """(link, part, is the shelf) of the arm's first contact at ``q`` with the shelf or,
+        for the links of :data:`OBJECT_LINKS`, with ``objects`` (:meth:`object_collider`);
+        None when it touches neither. One forward kinematics for both."""
+        self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
+        poses = self.base_pose @ np.array([self._link_matrix(i) for i in self._arm_links])
+        hit = self.collider.first_hit(poses)
+        if hit is not None:
+            return hit[0], hit[1], True
+        if objects is not None:
+            hit = objects.first_hit(poses[:len(OBJECT_LINKS)])
+            if hit is not None:
+                return hit[0], hit[1], False
+        return None
 
     def body_contact(self) -> tuple[str, str] | None:
         """(base or torso link, shelf part) if the fixed robot body touches the shelf."""
@@ -208,6 +248,13 @@ class FetchArm:
     def _link_matrix(self, index: int) -> np.ndarray:
         """Pose of a link in the base frame, after compute_forward_kinematics."""
         return self._model.get_link_pose(index).to_transformation_matrix().astype(float)
+
+    def _hand(self) -> Hand:
+        """The hand (:mod:`staxbt.motion.hand`) from the links' poses relative to the TCP."""
+        poses = self.link_poses(self.home)
+        tcp_inv = np.linalg.inv(poses[TCP_LINK])
+        return Hand.from_links([self._geometry(n) for n in HAND_LINKS],
+                               [tcp_inv @ poses[n] for n in HAND_LINKS], WORKING_ROTATION)
 
     # --- inverse kinematics --------------------------------------------------------------
 

@@ -5,7 +5,9 @@ there is none.
 inverse kinematics along every straight segment, times it with ruckig and checks it:
 
 1. IK at knots every :data:`IK_STEP` of path length, each seeded with the previous knot's
-   solution extrapolated by the last step; every knot is checked against the shelf. The
+   solution extrapolated by the last step; every knot is checked against the shelf and,
+   for every link but the tool, against the other objects as the robot believes them (their
+   outer prisms: never hidden truth; the tool's own contacts are the physics'). The
    path's first pose is solved from the current joint state, and if the path cannot be
    followed from that solution, from other seeds (home, home mirrored, fixed seeds): up to
    :data:`MAX_START_ATTEMPTS` distinct starting solutions.
@@ -21,8 +23,9 @@ inverse kinematics along every straight segment, times it with ruckig and checks
    to the path's first pose.
 
 Whatever fails — an unreachable pose, a limit that cannot be met, a link that would hit the
-shelf — comes back as a :class:`KinematicFailure` naming the segment, a value for the behaviour
-tree to route, never an exception. :func:`reset_plan` takes the arm home from anywhere.
+shelf or a believed object — comes back as a :class:`KinematicFailure` naming the segment, a
+value for the behaviour tree to route, never an exception. :func:`reset_plan` takes the arm
+home from anywhere.
 
 Units: seconds, metres, radians; positions in the shelf frame.
 """
@@ -30,13 +33,14 @@ Units: seconds, metres, radians; positions in the shelf frame.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from staxbt.config import DEFAULT, Config
+from staxbt.motion.collision import ShelfBox, ShelfCollider
 from staxbt.motion.kinematics import FetchArm, rotation_angle
 from staxbt.motion.path import Segment, as_point, entry_y, tool_path
 from staxbt.motion.timing import CartesianLimits, Timing, time_joint_move, time_path
@@ -139,24 +143,29 @@ class _PlanError(Exception):
 
 
 def plan(action: Action, obj: ShelfObject, arm: FetchArm, config: Config = DEFAULT,
-         current_q: np.ndarray | None = None) -> MotionPlan | KinematicFailure:
-    """The motion for ``action`` on ``obj`` from joint state ``current_q`` (home if None)."""
+         current_q: np.ndarray | None = None,
+         obstacles: Sequence[ShelfBox] = ()) -> MotionPlan | KinematicFailure:
+    """The motion for ``action`` on ``obj`` from joint state ``current_q`` (home if None),
+    every link but the tool clear of ``obstacles`` (the other objects, as believed)."""
     start_q = arm.home if current_q is None else np.asarray(current_q, dtype=float)
     try:
         segments = tool_path(action, obj, config)
     except ValueError as exc:
         return KinematicFailure("path", str(exc))
+    checks = _Checks(arm, arm.object_collider(list(obstacles)) if obstacles else None)
     entry = working_pose(segments[0].start)
     best: _PlanError | None = None
-    for first in _start_solutions(arm, entry, start_q):
+    rejected: list[str] = []  # why the entry pose's solutions were refused
+    for first in _start_solutions(checks, entry, start_q, rejected):
         try:
-            return _plan_from(segments, first, start_q, arm, config)
+            return _plan_from(segments, first, start_q, checks, config)
         except _PlanError as failed:
             if best is None or failed.progress > best.progress:
                 best = failed
     if best is None:
+        why = f" (the first: {rejected[0]})" if rejected else ""
         return KinematicFailure(segments[0].name, "no collision-free IK solution for the entry "
-                                f"pose {_fmt(segments[0].start)}", 0, segments[0].start)
+                                f"pose {_fmt(segments[0].start)}{why}", 0, segments[0].start)
     return best.failure
 
 
@@ -168,28 +177,53 @@ def reset_plan(current_q: np.ndarray, arm: FetchArm, config: Config = DEFAULT) -
     withdraw = _withdraw_segment(q, arm, config)
     if withdraw is not None:
         try:
-            knots_s, knots_q = _track(withdraw, q, arm, config, check_shelf=False)
+            knots_s, knots_q = _track(withdraw, q, arm, config, None)
             pieces.append(_time_line(withdraw, knots_s, knots_q, arm, config))
             q = pieces[-1].q[-1]
         except _PlanError:
             pass  # no straight way out: the joint move alone takes the arm home
-    pieces.append(_joint_move("home", q, arm.home, arm, config, check_shelf=False))
+    pieces.append(_joint_move("home", q, arm.home, arm, config, None))
     return _assemble(pieces)
+
+
+# --- what every configuration is checked against -----------------------------------------
+
+
+@dataclass(frozen=True)
+class _Checks:
+    """The arm and the believed objects (None: none) that its links must clear."""
+
+    arm: FetchArm
+    objects: ShelfCollider | None = None
+
+    def contact(self, q: np.ndarray) -> str | None:
+        """Why ``q`` touches the shelf or a believed object, or None."""
+        hit = self.arm.contact(q, self.objects)
+        if hit is None:
+            return None
+        link, part, shelf = hit
+        return f"{link} hits the shelf's {part}" if shelf else \
+            f"{link} would hit {part} (as believed)"
 
 
 # --- the search over start seeds ---------------------------------------------------------
 
 
-def _start_solutions(arm: FetchArm, pose: np.ndarray,
-                     start_q: np.ndarray) -> Iterator[np.ndarray]:
+def _start_solutions(checks: _Checks, pose: np.ndarray, start_q: np.ndarray,
+                     rejected: list[str]) -> Iterator[np.ndarray]:
     """Distinct collision-free IK solutions for a path's first pose, at most
     MAX_START_ATTEMPTS, found lazily (most paths need only the first): seeded by the current
     state, home, home mirrored, then fixed seeds spread over the joint ranges, because the
-    arm's reachable set in front of the shelf has several branches."""
+    arm's reachable set in front of the shelf has several branches. The contacts of the
+    solutions refused are appended to ``rejected``."""
+    arm = checks.arm
     found: list[np.ndarray] = []
     for seed in arm.seeds(start_q):
         q = arm.ik(pose, seed)
-        if q is None or arm.shelf_contact(q) is not None:
+        if q is None:
+            continue
+        if (contact := checks.contact(q)) is not None:
+            rejected.append(contact)
             continue
         if all(np.max(np.abs(q - other)) > 0.1 for other in found):
             found.append(q)
@@ -199,19 +233,20 @@ def _start_solutions(arm: FetchArm, pose: np.ndarray,
 
 
 def _plan_from(segments: list[Segment], first: np.ndarray, start_q: np.ndarray,
-               arm: FetchArm, config: Config) -> MotionPlan:
+               checks: _Checks, config: Config) -> MotionPlan:
+    arm = checks.arm
     knots = []
     q = first
     for i, segment in enumerate(segments):
         try:
-            knots_s, knots_q = _track(segment, q, arm, config)
+            knots_s, knots_q = _track(segment, q, arm, config, checks)
         except _PlanError as failed:
             failed.progress += i + 1
             raise
         knots.append((knots_s, knots_q))
         q = knots_q[-1]
     try:
-        pieces = [_transit(start_q, first, arm, config)]
+        pieces = [_joint_move("transit", start_q, first, arm, config, checks)]
     except _PlanError as failed:
         failed.progress += len(segments) + 1
         raise
@@ -228,16 +263,16 @@ def _plan_from(segments: list[Segment], first: np.ndarray, start_q: np.ndarray,
 
 
 def _track(segment: Segment, q: np.ndarray, arm: FetchArm, config: Config,
-           check_shelf: bool = True) -> tuple[np.ndarray, np.ndarray]:
+           checks: _Checks | None) -> tuple[np.ndarray, np.ndarray]:
     """IK knots along a segment from joint state ``q`` (which must be at its start): path
-    lengths (K,) and joints (K, 7)."""
+    lengths (K,) and joints (K, 7); every knot checked by ``checks`` (None: unchecked)."""
     length = segment.length
     n = max(1, math.ceil(length / IK_STEP)) if length > 0 else 0
     s = np.linspace(0.0, length, n + 1)
     start, end = np.array(segment.start), np.array(segment.end)
     qs = [q]
     for k in range(1, len(s)):
-        reason, nxt = _knot(segment, s[k], qs, arm, check_shelf)
+        reason, nxt = _knot(segment, s[k], qs, arm, checks)
         if reason is not None:
             position = start + (end - start) * (s[k] / length)
             raise _failure(segment, f"{reason} at {_fmt(position)}", s[k], position, config)
@@ -246,7 +281,7 @@ def _track(segment: Segment, q: np.ndarray, arm: FetchArm, config: Config,
 
 
 def _knot(segment: Segment, s_k: float, history: list[np.ndarray], arm: FetchArm,
-          check_shelf: bool) -> tuple[str | None, np.ndarray | None]:
+          checks: _Checks | None) -> tuple[str | None, np.ndarray | None]:
     """IK at path length ``s_k``, predicted from the last two knots; (reason, None) on failure."""
     start, end = np.array(segment.start), np.array(segment.end)
     position = start + (end - start) * (s_k / segment.length)
@@ -258,8 +293,8 @@ def _knot(segment: Segment, s_k: float, history: list[np.ndarray], arm: FetchArm
         return "no IK solution", None
     if np.max(np.abs(q - last)) > MAX_KNOT_JOINT_STEP:
         return "the arm would jump between IK branches (near a singularity)", None
-    if check_shelf and (contact := arm.shelf_contact(q)) is not None:
-        return f"{contact[0]} hits the shelf's {contact[1]}", None
+    if checks is not None and (contact := checks.contact(q)) is not None:
+        return contact, None
     return None, q
 
 
@@ -387,25 +422,21 @@ def _line_positions(segment: Segment, timing: Timing) -> np.ndarray:
 # --- joint-space moves --------------------------------------------------------------------
 
 
-def _transit(q0: np.ndarray, q1: np.ndarray, arm: FetchArm, config: Config) -> _Piece:
-    return _joint_move("transit", q0, q1, arm, config)
-
-
 def _joint_move(name: str, q0: np.ndarray, q1: np.ndarray, arm: FetchArm, config: Config,
-                check_shelf: bool = True) -> _Piece:
-    """A synchronised joint-space move under the joint limits, checked against the shelf."""
+                checks: _Checks | None) -> _Piece:
+    """A synchronised joint-space move under the joint limits, checked by ``checks`` (None:
+    unchecked)."""
     limits = arm.limits
     timing = time_joint_move(q0, q1, limits.velocity, limits.acceleration, limits.jerk,
                              config.motion.sample_period)
     q = timing.positions
     poses = [arm.fk(qk) for qk in q]
     segment = Segment(name, as_point(poses[0][:3, 3]), as_point(poses[-1][:3, 3]), vacuum=False)
-    if check_shelf:
+    if checks is not None:
         for k in _check_indices(q):
-            contact = arm.shelf_contact(q[k])
+            contact = checks.contact(q[k])
             if contact is not None:
-                raise _PlanError(KinematicFailure(name, f"{contact[0]} hits the shelf's "
-                                               f"{contact[1]}", int(k),
+                raise _PlanError(KinematicFailure(name, contact, int(k),
                                                as_point(poses[k][:3, 3])), 0.0)
     return _Piece(segment, timing.times, q, np.array([p[:3, 3] for p in poses]),
                   np.array([p[:3, :3] for p in poses]))

@@ -15,8 +15,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from staxbt.actions.generate import FULL, ActionSet, generate_actions
+from staxbt.actions.planning import scene_from_belief
 from staxbt.config import Config
+from staxbt.perception.belief import Belief
 from staxbt.render.camera import Camera
+from staxbt.world.action import Action
 from staxbt.world.state import ShelfState
 
 
@@ -31,6 +35,10 @@ class PolicyBase:
     config: Config
     camera: Camera
     params: dict[str, Any] = field(default_factory=dict)
+    # What the robot's arm can make, from the belief (a robot's ReachFilter; None: any
+    # action): the candidates pass it before they are ranked. Whoever pairs the policy with
+    # a robot sets it (the trial's context, the episode loop).
+    reach: Callable[[Belief, list[Action]], list[Action]] | None = None
     name: ClassVar[str] = ""
     # name -> (type, default, doc[, (min, max)])
     PARAMS: ClassVar[dict[str, tuple]] = {}
@@ -50,6 +58,11 @@ class PolicyBase:
         useless move forever.
         """
         return self._ties
+
+    def candidates(self, belief: Belief, kinds: ActionSet = FULL) -> list[Action]:
+        """The generated actions of ``kinds`` on the belief that the arm can make."""
+        actions = generate_actions(scene_from_belief(belief), self.config, self.camera, kinds)
+        return actions if self.reach is None else self.reach(belief, actions)
 
     def preprocess(self, state: ShelfState) -> ShelfState:
         """Change the shelf before the episode (only DAR (destacked) does)."""

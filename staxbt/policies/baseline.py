@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from staxbt.actions.generate import generate_actions
-from staxbt.actions.planning import scene_from_belief
 from staxbt.actions.prediction import View, predicted_mask
 from staxbt.perception.belief import Belief
 from staxbt.policies.base import PolicyBase, register
@@ -27,7 +25,7 @@ class Baseline(PolicyBase):
     name = "baseline"
 
     def rank(self, belief: Belief) -> list[Action]:
-        actions = generate_actions(scene_from_belief(belief), self.config, self.camera)
+        actions = self.candidates(belief)
         return rank_by(actions, self.scores(belief, actions), self.ties())
 
     def scores(self, belief: Belief, actions: list[Action]) -> np.ndarray:

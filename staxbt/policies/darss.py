@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from staxbt.actions.generate import DAR, FULL, NO_DESTACK, NO_STACK, ActionSet, generate_actions
-from staxbt.actions.planning import scene_from_belief, scene_from_state
+from staxbt.actions.planning import scene_from_state
 from staxbt.perception.belief import Belief
 from staxbt.policies.base import PolicyBase, register
 from staxbt.policies.scoring import column_support, prefix_sums, rank_by
@@ -38,8 +38,7 @@ class Darss(PolicyBase):
     kinds: ActionSet = FULL
 
     def rank(self, belief: Belief) -> list[Action]:
-        actions = generate_actions(scene_from_belief(belief), self.config, self.camera,
-                                   self.kinds)
+        actions = self.candidates(belief, self.kinds)
         return rank_by(actions, support_reduction(belief, actions), self.ties())
 
 

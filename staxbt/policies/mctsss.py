@@ -37,8 +37,6 @@ from typing import ClassVar
 
 import numpy as np
 
-from staxbt.actions.generate import generate_actions
-from staxbt.actions.planning import scene_from_belief
 from staxbt.config import LIMITS
 from staxbt.perception.belief import Belief
 from staxbt.perception.occupancy import DepthView, OccupancyModel, Tables, occupancy_model
@@ -284,7 +282,7 @@ class Mctsss(PolicyBase):
                               pc.mcts_root_sampling, pc.mcts_child_sampling)
 
     def rank(self, belief: Belief) -> list[Action]:
-        actions = generate_actions(scene_from_belief(belief), self.config, self.camera)
+        actions = self.candidates(belief)
         model = occupancy_model(self.config, self.camera)
         rng = np.random.default_rng([self._seed, self._step])
         self._step += 1

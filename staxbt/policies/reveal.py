@@ -144,7 +144,7 @@ class Reveal(PolicyBase):
 
     def rank(self, belief: Belief) -> list[Action]:
         scene = scene_from_belief(belief)
-        actions = generate_actions(scene, self.config, self.camera, FULL)
+        actions = self.candidates(belief)
         if not actions:
             return []
         root = root_node(belief, actions, self.camera,

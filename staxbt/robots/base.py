@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from staxbt.config import Config, ConfigError
+from staxbt.perception.belief import Belief
 from staxbt.render.camera import Camera, opening_problem
 from staxbt.render.observation import Observation, observe_state, without_segmentation
 from staxbt.render.renderer import render_state, state_labels, target_visibility
@@ -154,6 +155,12 @@ class ShelfRobot:
         self.sensor = Sensor(config.sensor, scene.seed or 0)
         self.state: ShelfState = scene.state
         self.history: list[tuple[Action, Outcome]] = []
+        self.belief: Belief | None = None  # the latest, from on_event: what plans rest on
+
+    def on_event(self, event: str, value: object) -> None:
+        """Trial events (TrialContext's listeners, the episode loop): the latest belief."""
+        if event == "belief":
+            self.belief = value  # type: ignore[assignment]
 
     def observe(self) -> Observation:
         """An RGB-D frame of the true state from the sensing camera, drawn by the project's

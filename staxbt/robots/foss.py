@@ -10,7 +10,10 @@ executes the guarded move of :func:`staxbt.robots.guarded.guarded_move`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from staxbt.config import Config
+from staxbt.perception.belief import Belief
 from staxbt.robots.base import Motion, Outcome, ShelfRobot
 from staxbt.world.action import Action
 from staxbt.world.first_order import MoveResult, apply_action
@@ -32,7 +35,7 @@ class FossRobot(ShelfRobot):
             return Motion(action)
         # Imported here: the arm model loads SAPIEN, which plain foss never needs.
         from staxbt.robots.guarded import guarded_move
-        from staxbt.robots.reach import reachable
+        from staxbt.robots.reach import believed_obstacles, reachable
 
         physical = self.resolve(action)
         executed, prediction = guarded_move(physical, self.state, self.config)
@@ -40,10 +43,20 @@ class FossRobot(ShelfRobot):
             return Motion(action, plan=prediction)
         if not prediction.moved:  # as sim: a refusal is the plan's answer
             return self._record(physical, Outcome.of_move(prediction))
-        failure = reachable(executed, self.state.get(physical.object_id), self.config)
+        failure = reachable(executed, self.state.get(physical.object_id), self.config,
+                            believed_obstacles(self.belief, action.object_id))
         if failure is not None:
             return self._record(physical, Outcome.of_failure(failure))
         return Motion(action, plan=prediction)
+
+    @property
+    def reach_filter(self) -> Callable[[Belief, list[Action]], list[Action]] | None:
+        """With ``foss_reach``, the arm's filter of a policy's candidates (as ``sim``)."""
+        if not self.config.motion.foss_reach:
+            return None
+        from staxbt.robots.reach import ReachFilter
+
+        return ReachFilter(self.config)
 
     def start(self, motion: Motion) -> None:
         self._motion = motion

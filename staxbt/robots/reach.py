@@ -37,8 +37,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from staxbt.config import Config
+from staxbt.motion.collision import ShelfBox, shelf_boxes
+from staxbt.motion.hand import path_samples
 from staxbt.motion.kinematics import BasePlacement, FetchArm
+from staxbt.motion.path import tool_path
 from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
+from staxbt.perception.belief import Belief
 from staxbt.world.action import Action
 from staxbt.world.objects import ShelfObject
 
@@ -86,13 +90,15 @@ def stations(config: Config) -> Stations:
 
 
 def plan_action(action: Action, obj: ShelfObject, config: Config, station: int = 0,
-                current_q: np.ndarray | None = None) -> StationPlan | KinematicFailure:
+                current_q: np.ndarray | None = None,
+                obstacles: tuple[ShelfBox, ...] = ()) -> StationPlan | KinematicFailure:
     """The motion of ``action`` on ``obj`` from the first station that can do it, trying
-    ``station`` first; the failure at ``station`` when none can."""
+    ``station`` first, its links clear of ``obstacles`` (the other objects as believed); the
+    failure at ``station`` when none can."""
     arms = stations(config)
     first: KinematicFailure | None = None
     for index in arms.order(station):
-        result = plan(action, obj, arms.arms[index], config, current_q)
+        result = plan(action, obj, arms.arms[index], config, current_q, obstacles)
         if isinstance(result, MotionPlan):
             return StationPlan(index, result)
         if first is None:
@@ -101,8 +107,71 @@ def plan_action(action: Action, obj: ShelfObject, config: Config, station: int =
     return first
 
 
-def reachable(action: Action, obj: ShelfObject, config: Config) -> KinematicFailure | None:
+def reachable(action: Action, obj: ShelfObject, config: Config,
+              obstacles: tuple[ShelfBox, ...] = ()) -> KinematicFailure | None:
     """None when the arm can execute ``action`` on ``obj`` (from home, any station), else why
     not. ``obj`` is the object the action moves, as it stands before the action."""
-    result = plan_action(action, obj, config)
+    result = plan_action(action, obj, config, obstacles=obstacles)
     return result if isinstance(result, KinematicFailure) else None
+
+
+# --- from the belief ----------------------------------------------------------------------
+
+
+def estimate(belief: Belief, object_id: str) -> ShelfObject | None:
+    """The belief's outer prism of an object as the planner's object (None if unknown), up to
+    the best estimate of its top, not the outer prism's (which the estimate's noise raises):
+    the cup goes down to it, the bellows takes up the rest."""
+    if not belief.has(object_id):
+        return None
+    o = belief.object(object_id)
+    p = o.outer
+    size = (p.x1 - p.x0, p.y1 - p.y0, max(o.top, p.z0 + 1e-3) - p.z0)
+    centre = ((p.x0 + p.x1) / 2, (p.y0 + p.y1) / 2, p.z0)
+    if o.shape == "cylinder":
+        return ShelfObject.make_cylinder(object_id, size[0] / 2, size[2], centre)
+    return ShelfObject.cuboid(object_id, size, centre)
+
+
+def believed_obstacles(belief: Belief | None, moved: str) -> tuple[ShelfBox, ...]:
+    """Every believed object but ``moved``, as its outer prism: what the arm must not touch."""
+    if belief is None:
+        return ()
+    return tuple(ShelfBox(o.id, (o.outer.x0, o.outer.y0, o.outer.z0),
+                          (o.outer.x1, o.outer.y1, o.outer.z1))
+                 for o in belief.objects if o.id != moved)
+
+
+class ReachFilter:
+    """Drops the actions whose hand (:mod:`staxbt.motion.hand`: the wrist, palm and tool,
+    placed by the tool's path alone) would meet the shelf or a believed object, from the
+    belief and without IK: the check a policy's candidates pass before ranking, so that no
+    decision is spent on an action the arm cannot make. The ranking's order of the rest is
+    the policy's."""
+
+    def __init__(self, config: Config) -> None:
+        self.config = config
+        self.hand = stations(config).arms[0].hand
+        self.shelf = tuple(shelf_boxes(config.shelf, config.sim.shelf_elevation))
+
+    def __call__(self, belief: Belief, actions: list[Action]) -> list[Action]:
+        return [a for a in actions if self.why_not(belief, a) is None]
+
+    def why_not(self, belief: Belief, action: Action) -> str | None:
+        """Why the hand cannot make ``action`` (None: it can, as far as the hand goes)."""
+        obj = estimate(belief, action.object_id)
+        if obj is None:
+            return f"{action.object_id} is not in the belief"
+        try:
+            segments = tool_path(action, obj, self.config)
+        except ValueError as exc:
+            return str(exc)
+        tcps, names = path_samples(segments)
+        objects = believed_obstacles(belief, action.object_id)
+        tool = {("bluction_link", b.name) for b in objects}
+        hit = self.hand.first_hit(tcps, self.shelf + objects, skip=tool)
+        if hit is None:
+            return None
+        sample, link, part = hit
+        where = "the shelf's " + part if part in {b.name for b in self.shelf} else part
+        return f"{link} would hit {where} in {names[sample]}"

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from staxbt.config import Config, ConfigError
+from staxbt.motion.collision import ShelfBox
 from staxbt.motion.kinematics import BasePlacement, FetchArm
 from staxbt.motion.planner import KinematicFailure, plan, reset_plan
 from staxbt.motion.timing import time_joint_move
@@ -67,7 +68,13 @@ from staxbt.robots.fetch.calibration import Calibration, CalibrationError
 from staxbt.robots.fetch.camera import FrameError, observation
 from staxbt.robots.fetch.tf import TfBuffer, TfError
 from staxbt.robots.fetch.valve import Valve, ValveError, open_bus, parse_can
-from staxbt.robots.reach import plan_action, stations
+from staxbt.robots.reach import (
+    ReachFilter,
+    believed_obstacles,
+    estimate,
+    plan_action,
+    stations,
+)
 from staxbt.world.action import Action
 from staxbt.world.objects import ShelfObject
 
@@ -181,6 +188,11 @@ class FetchRobot:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    @property
+    def reach_filter(self) -> ReachFilter:
+        """The arm's filter of a policy's candidates, from the belief."""
+        return ReachFilter(self.config)
+
     def on_event(self, event: str, value: object) -> None:
         """Trial events (TrialContext's listeners): the belief the next plan rests on."""
         if event == "belief":
@@ -201,7 +213,8 @@ class FetchRobot:
             return self._record(action, Outcome("refused", f"{action.object_id} is not in "
                                                 "the belief", blocked_by=None))
         self.q, self.torso = self._read_joints()
-        result = plan_action(action, obj, self.config, self.station, self.q)
+        result = plan_action(action, obj, self.config, self.station, self.q,
+                             self._obstacles(action.object_id))
         if isinstance(result, KinematicFailure):
             return self._record(action, Outcome.of_failure(result))
         return Motion(action, float(result.plan.duration), result)
@@ -302,18 +315,11 @@ class FetchRobot:
         return self._arm_cache[1]
 
     def _estimate(self, object_id: str) -> ShelfObject | None:
-        """The belief's outer prism of an object, as the planner's object."""
-        if self.belief is None or not self.belief.has(object_id):
-            return None
-        o = self.belief.object(object_id)
-        p = o.outer
-        # Up to the best estimate of the top, not the outer prism's (which the estimate's
-        # noise raises): the cup goes down to it, the bellows takes up the rest.
-        size = (p.x1 - p.x0, p.y1 - p.y0, max(o.top, p.z0 + 1e-3) - p.z0)
-        centre = ((p.x0 + p.x1) / 2, (p.y0 + p.y1) / 2, p.z0)
-        if o.shape == "cylinder":
-            return ShelfObject.make_cylinder(object_id, size[0] / 2, size[2], centre)
-        return ShelfObject.cuboid(object_id, size, centre)
+        """The belief's estimate of an object, as the planner's object."""
+        return None if self.belief is None else estimate(self.belief, object_id)
+
+    def _obstacles(self, object_id: str) -> tuple[ShelfBox, ...]:
+        return believed_obstacles(self.belief, object_id)
 
     # --- motions as step generators ------------------------------------------------------
 
@@ -357,7 +363,8 @@ class FetchRobot:
                      f"{1000 * np.linalg.norm(offset[:2, 3]):.1f} mm and "
                      f"{np.degrees(abs(frames.yaw_of(offset))):.2f} deg off station "
                      f"{planned.station}, the arm {moved:.3f} rad from the plan's start")
-            again = plan(action, self._estimate(action.object_id), here, self.config, self.q)
+            again = plan(action, self._estimate(action.object_id), here, self.config, self.q,
+                         self._obstacles(action.object_id))
             if isinstance(again, KinematicFailure):
                 return self._record(action, Outcome.of_failure(again))
             motion = again

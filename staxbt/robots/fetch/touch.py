@@ -34,8 +34,14 @@ Prompt = Callable[[int, Sequence[float]], None]
 def tcp_in_base(arm: FetchArm, torso: float, q: np.ndarray) -> np.ndarray:
     """The cup's pose in base_link for torso height ``torso`` and arm joints ``q``: the
     torso lifts the whole arm along base z."""
-    in_base = np.linalg.inv(arm.base_pose) @ arm.fk(q)
-    in_base[2, 3] += torso - arm.placement.torso
+    return links_in_base(arm, torso, q, ("tcp",))[0]
+
+
+def links_in_base(arm: FetchArm, torso: float, q: np.ndarray,
+                  names: tuple[str, ...]) -> np.ndarray:
+    """The named links' poses (len(names), 4, 4) in base_link, as :func:`tcp_in_base`."""
+    in_base = np.linalg.inv(arm.base_pose) @ arm.poses_of(q, names)
+    in_base[:, 2, 3] += torso - arm.placement.torso
     return in_base
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -17,16 +18,19 @@ from staxbt.world.state import ShelfState
 
 def classify(action: Action, before: ShelfState, prediction: MoveResult, after: ShelfState,
              tilts: dict[str, float], lost: list[tuple[str, str]],
-             missed: bool = False, sim: SimConfig = DEFAULT.sim) -> Outcome:
+             missed: bool = False, sim: SimConfig = DEFAULT.sim,
+             touched: Sequence[tuple[str, str, str]] = ()) -> Outcome:
     """The step's outcome: the settled state ``after`` against the first-order prediction.
 
     Worst first: "suction_lost" (the object fell off the cup), "toppled" (an object tilted more than
     ``sim.topple_angle``), "off_support" (the moved object rests on something else than intended),
-    "knocked" (another object moved more than ``sim.knock_distance``, or the moved one ended more
-    than ``sim.done_tolerance`` from the prediction), "stopped" (a push that the first-order model
-    ends at a contact), else "done". When the cup found nothing to grip (``missed``) and nothing
-    moved, the outcome is "refused" (as if not executed), so that the next ranked action is tried
-    instead of the same one again. ``details`` lists every finding per object.
+    "knocked" (another object moved more than ``sim.knock_distance``, the moved one ended more
+    than ``sim.done_tolerance`` from the prediction, or a link of the arm met an object:
+    ``touched`` holds (link, object, segment) of each contact the plan did not foresee),
+    "stopped" (a push that the first-order model ends at a contact), else "done". When the cup
+    found nothing to grip (``missed``) and nothing moved, the outcome is "refused" (as if not
+    executed), so that the next ranked action is tried instead of the same one again.
+    ``details`` lists every finding per object.
     """
     moved = action.object_id
     details: list[tuple[str, str]] = list(lost)
@@ -52,16 +56,23 @@ def classify(action: Action, before: ShelfState, prediction: MoveResult, after: 
     status, reason = "done", ""
     if prediction.status == "stopped":
         status, reason = "stopped", prediction.reason
-    if knocked or error > sim.done_tolerance:
+    details += [(oid, f"touched by the arm's {link} in {segment}")
+                for link, oid, segment in touched]
+    if knocked or error > sim.done_tolerance or touched:
         status = "knocked"
         reason = (f"{', '.join(knocked)} moved" if knocked
-                  else f"{moved} ended {error * 100:.1f} cm from where it should")
+                  else f"{moved} ended {error * 100:.1f} cm from where it should"
+                  if error > sim.done_tolerance else "")
     if off_support:
         status, reason = "off_support", f"{moved} rests on {after.support[moved]}"
     if toppled:
         status, reason = "toppled", f"{', '.join(toppled)} toppled"
     if lost:
         status, reason = "suction_lost", f"{moved} fell off the suction cup ({lost[0][1]})"
+    if touched:  # whatever it led to, the contact the plan did not foresee is named
+        link, oid, segment = touched[0]
+        met = f"the arm's {link} met {oid} in {segment}"
+        reason = f"{met}: {reason}" if reason else met
     return Outcome(status, reason, blocked_by=prediction.blocked_by, details=tuple(details))
 
 

@@ -30,25 +30,36 @@ from staxbt.motion.planner import KinematicFailure, MotionPlan, reset_plan
 from staxbt.render.observation import Observation
 from staxbt.robots.base import KINEMATIC_FAILURE, Motion, Outcome, ShelfRobot
 from staxbt.robots.guarded import guarded_move
-from staxbt.robots.reach import StationPlan, plan_action, stations
+from staxbt.robots.reach import (
+    ReachFilter,
+    StationPlan,
+    believed_obstacles,
+    plan_action,
+    stations,
+)
 from staxbt.robots.sim.camera import SapienCamera, vulkan_problem
 from staxbt.robots.sim.outcomes import classify
 from staxbt.robots.sim.state import reconstruct, tilt
-from staxbt.robots.sim.world import ShelfWorld, SimError
+from staxbt.robots.sim.world import BODIES, ShelfWorld, SimError
 from staxbt.world.action import Action
 from staxbt.world.first_order import MoveResult
 from staxbt.world.scene import Scene
 from staxbt.world.state import ShelfState
 
 GRIP_TOLERANCE = 0.005  # m: the cup grips a top face this close below it
+# Physics steps between looks for arm links touching objects (~25 ms at 240 Hz): a link that
+# sweeps an object touches it for longer, and reading every step's contacts would double the
+# cost of a step.
+CONTACT_CHECK_STEPS = 6
 
 
 @dataclass(frozen=True)
 class _Track:
     """A motion sampled for the physics: sample ``times`` (N,) s; per sample the arm joints
     ``q`` (N, 7) rad, the base x (N,) m in the shelf frame, the vacuum (N,) and the segment
-    name; and per physics step the tool's world pose (positions (M, 3) m, quaternions (M, 4)
-    wxyz) and the index of the sample it lies in."""
+    name; and per physics step the world poses of the tool and of the arm's link bodies
+    (:data:`BODIES`: positions (M, B, 3) m, quaternions (M, B, 4) wxyz) and the index of the
+    sample it lies in."""
 
     times: np.ndarray
     q: np.ndarray
@@ -77,6 +88,7 @@ class _Execution:
     track: _Track
     step: int = 0
     lost: list[tuple[str, str]] = field(default_factory=list)
+    touched: list[tuple[str, str, str]] = field(default_factory=list)  # link, object, segment
     missed: bool = False  # the cup found no top face to grip
     started: tuple[float, float] = (0.0, 0.0)  # wall and CPU clocks, for statistics only
 
@@ -140,6 +152,11 @@ class SimRobot(ShelfRobot):
             return self.deliver(self._sapien_camera.observe(self.state))
         return super().observe()
 
+    @property
+    def reach_filter(self) -> ReachFilter:
+        """The arm's filter of a policy's candidates, from the belief."""
+        return ReachFilter(self.config)
+
     def plan(self, action: Action) -> Motion | Outcome:
         """Predict, then plan the arm's motion; a refusal or kinematic failure is an Outcome."""
         started = (time.perf_counter(), time.process_time())
@@ -154,7 +171,8 @@ class SimRobot(ShelfRobot):
             return self._record(action, Outcome(KINEMATIC_FAILURE, "kinematic failure in "
                                                 "transit: injected fault", segment="transit"))
         obj = self.state.get(action.object_id)
-        result = plan_action(executed, obj, self.config, self.station, self.q)
+        result = plan_action(executed, obj, self.config, self.station, self.q,
+                             believed_obstacles(self.belief, perceived.object_id))
         if isinstance(result, KinematicFailure):
             return self._record(action, Outcome.of_failure(result))
         track = self._track(result)
@@ -206,7 +224,7 @@ class SimRobot(ShelfRobot):
         tilts = {oid: angle for oid, angle in tilted.items() if oid not in self._toppled}
         self._toppled = tilted
         outcome = classify(run.action, run.before, run.prediction, self.state, tilts, run.lost,
-                           run.missed, self.config.sim)
+                           run.missed, self.config.sim, run.touched)
         self.action_wall_s.append(time.perf_counter() - run.started[0])
         self.action_cpu_s.append(time.process_time() - run.started[1])
         return self._record(run.requested, outcome)
@@ -254,17 +272,17 @@ class SimRobot(ShelfRobot):
         names = [planned.plan.segments[i].name for i in joints.segment]
         q, vacuum = joints.q, joints.vacuum
         base_x = np.full(len(q), arms.placements[planned.station].x)
-        poses = [arms.arms[planned.station].fk(qk) for qk in q]
+        poses = [arms.arms[planned.station].poses_of(qk, BODIES) for qk in q]
         drive = arms.drive_time(self.station, planned.station)
         if drive > 0:
             n = max(1, math.ceil(drive / period))
             x0, x1 = arms.placements[self.station].x, arms.placements[planned.station].x
             s = np.linspace(0.0, 1.0, n + 1)[:-1]
             xs = x0 + (x1 - x0) * (3 * s**2 - 2 * s**3)  # smooth start and stop
-            start = arms.arms[self.station].fk(self.q)
+            start = arms.arms[self.station].poses_of(self.q, BODIES)
             shifted = [start.copy() for _ in xs]
             for pose, x in zip(shifted, xs, strict=True):
-                pose[0, 3] += x - x0
+                pose[:, 0, 3] += x - x0
             q = np.concatenate((np.repeat(self.q[None], n, axis=0), q))
             vacuum = np.concatenate((np.zeros(n, dtype=bool), vacuum))
             base_x = np.concatenate((xs, base_x))
@@ -278,7 +296,12 @@ class SimRobot(ShelfRobot):
         sample = int(track.sample[k])
         if k == 0 or sample != track.sample[k - 1]:
             self._on_sample(track, sample, run)
-        self.world.step(track.positions[k], track.quaternions[k])
+        self.world.step(track.positions[k, 0], track.quaternions[k, 0],
+                        track.positions[k, 1:], track.quaternions[k, 1:])
+        if run is not None and k % CONTACT_CHECK_STEPS == 0:
+            for link, oid in self.world.arm_contacts():
+                if not any(t[:2] == (link, oid) for t in run.touched):
+                    run.touched.append((link, oid, track.segments[sample]))
         if run is not None and self.world.held is not None:
             error = self.world.hold_error()
             if error > self.config.sim.suction_break:
@@ -316,24 +339,25 @@ class SimRobot(ShelfRobot):
 
 def _sample(times: np.ndarray, q: np.ndarray, base_x: np.ndarray, vacuum: np.ndarray,
             names: tuple[str, ...], poses: np.ndarray, dt: float, elevation: float) -> _Track:
-    """Tool poses at every physics step, linear (positions) and normalised-linear
-    (orientations) between the trajectory's samples."""
+    """Body poses (``poses`` (N, B, 4, 4), shelf frame) at every physics step, linear
+    (positions) and normalised-linear (orientations) between the trajectory's samples."""
     steps = max(1, math.ceil(times[-1] / dt - 1e-9))
     t = np.minimum(np.arange(1, steps + 1) * dt, times[-1])
     index = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)
     nxt = np.minimum(index + 1, len(times) - 1)
     span = np.where(nxt > index, times[nxt] - times[index], 1.0)
-    w = ((t - times[index]) / span)[:, None]
-    positions = poses[:, :3, 3] + (0.0, 0.0, elevation)
-    xyzw = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
-    wxyz = np.concatenate((xyzw[:, 3:], xyzw[:, :3]), axis=1)
+    w = ((t - times[index]) / span)[:, None, None]
+    positions = poses[:, :, :3, 3] + (0.0, 0.0, elevation)
+    n, b = poses.shape[:2]
+    xyzw = Rotation.from_matrix(poses[:, :, :3, :3].reshape(-1, 3, 3)).as_quat().reshape(n, b, 4)
+    wxyz = np.concatenate((xyzw[..., 3:], xyzw[..., :3]), axis=2)
     # Keep neighbouring quaternions in one hemisphere so that blending them never flips.
-    signs = np.sign(np.sum(wxyz[1:] * wxyz[:-1], axis=1))
+    signs = np.sign(np.sum(wxyz[1:] * wxyz[:-1], axis=2))
     signs[signs == 0] = 1.0
-    wxyz[1:] *= np.cumprod(signs)[:, None]
+    wxyz[1:] *= np.cumprod(signs, axis=0)[:, :, None]
     p = (1 - w) * positions[index] + w * positions[nxt]
     quat = (1 - w) * wxyz[index] + w * wxyz[nxt]
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    quat /= np.linalg.norm(quat, axis=2, keepdims=True)
     return _Track(times, q, base_x, vacuum, names, p.astype(np.float32),
                   quat.astype(np.float32), index)
 

@@ -9,9 +9,14 @@ The world
     a kinematic body with the collision shapes of the URDF's ``bluction_link`` (shaft, blades,
     cup), its frame the TCP, moved with ``set_kinematic_target`` every physics step to where
     the arm's joint trajectory puts it (forward kinematics of each joint sample, interpolated
-    between samples). The arm is the URDF articulation on its base station, its joints set to
-    the trajectory's samples; its links collide with nothing and feel no gravity: the planner
-    has checked them against the shelf, and the tool is what touches objects.
+    between samples). Every other link of the arm, from the shoulder to the palm, is a
+    kinematic body of its own with the URDF link's collision shapes, moved the same way, so the
+    arm pushes what it meets; :meth:`ShelfWorld.arm_contacts` names the links touching an
+    object (the planner kept them off the objects it believed in, so such a contact is one the
+    plan did not foresee). Kinematic bodies make no contacts with the static shelf: the planner
+    has checked the arm against it. The URDF articulation itself stands on its base station
+    with its joints set to the trajectory's samples, colliding with nothing (it is the arm's
+    kinematic model and the camera's robot, not a body in the physics).
 
 Suction
     At the first "vacuum on" sample a drive (a PhysX D6 joint) is created between the tool and
@@ -34,10 +39,15 @@ import numpy as np
 
 from staxbt.config import Config
 from staxbt.motion.collision import shelf_boxes
-from staxbt.motion.kinematics import URDF_PATH, sapien
+from staxbt.motion.kinematics import OBJECT_LINKS, URDF_PATH, sapien
 from staxbt.robots.reach import Stations
 from staxbt.world.objects import ShelfObject
 from staxbt.world.state import ShelfState
+
+# The arm's links that are bodies of their own (the tool, the last, is ShelfWorld.tool).
+LINK_BODIES = OBJECT_LINKS
+# What a motion moves, as frames of the arm: the tool (by its TCP frame), then the link bodies.
+BODIES = ("tcp", *LINK_BODIES)
 
 # The suction drive's spring (the hold and the break distance are SimConfig parameters):
 # stiff enough that the cup holds its object rigidly, capped so that it can lose it.
@@ -71,6 +81,8 @@ class ShelfWorld:
         for obj in state.all_objects():
             self.bodies[obj.id] = self._build_object(obj)
         self.tool = self._build_tool(arms)
+        self.links = self._build_links(arms)
+        self._object_of = {body.entity.name: oid for oid, body in self.bodies.items()}
         self.arm = self._build_arm()
         self._drive: sapien.physx.PhysxDriveComponent | None = None
         self._held: str | None = None
@@ -132,6 +144,34 @@ class ShelfWorld:
         return builder.build(name="bluction tool").find_component_by_type(
             sapien.physx.PhysxRigidDynamicComponent)
 
+    def _build_links(self, arms: Stations) -> dict[str, sapien.physx.PhysxRigidDynamicComponent]:
+        """A kinematic body per arm link but the tool (:data:`LINK_BODIES`), framed as the
+        link, with its collision shapes."""
+        arm = arms.arms[0]
+        poses = arm.link_poses(arm.home)
+        urdf_links = {lk.name: lk for lk in arm.articulation.get_links()}
+        material = self._material(self.config.sim.tool_friction)
+        bodies = {}
+        for name in LINK_BODIES:
+            builder = self.scene.create_actor_builder()
+            for shape in urdf_links[name].get_collision_shapes():
+                pose = shape.local_pose
+                if isinstance(shape, sapien.physx.PhysxCollisionShapeBox):
+                    builder.add_box_collision(pose, shape.half_size, material=material)
+                elif isinstance(shape, sapien.physx.PhysxCollisionShapeCylinder):
+                    builder.add_cylinder_collision(pose, radius=shape.radius,
+                                                   half_length=shape.half_length,
+                                                   material=material)
+                elif isinstance(shape, sapien.physx.PhysxCollisionShapeSphere):
+                    builder.add_sphere_collision(pose, radius=shape.radius, material=material)
+                else:
+                    raise SimError(f"{name}: unsupported shape {type(shape).__name__}")
+            builder.set_physx_body_type("kinematic")
+            builder.set_initial_pose(self.world_pose(poses[name]))
+            bodies[name] = builder.build(name=f"arm:{name}").find_component_by_type(
+                sapien.physx.PhysxRigidDynamicComponent)
+        return bodies
+
     def _build_arm(self) -> sapien.physx.PhysxArticulation:
         loader = self.scene.create_urdf_loader()
         loader.fix_root_link = True
@@ -165,10 +205,39 @@ class ShelfWorld:
     # --- stepping ------------------------------------------------------------------------
 
     def step(self, tool_position: np.ndarray | None = None,
-             tool_quaternion: np.ndarray | None = None) -> None:
+             tool_quaternion: np.ndarray | None = None,
+             link_positions: np.ndarray | None = None,
+             link_quaternions: np.ndarray | None = None) -> None:
+        """One physics step, the tool and (if given) the links of :data:`LINK_BODIES` moving
+        to the world poses given (positions (3,) / (L, 3) m, quaternions wxyz)."""
         if tool_position is not None:
             self.tool.set_kinematic_target(sapien.Pose(tool_position, tool_quaternion))
+        if link_positions is not None:
+            for body, p, q in zip(self.links.values(), link_positions, link_quaternions,
+                                  strict=True):
+                body.set_kinematic_target(sapien.Pose(p, q))
         self.scene.step()
+
+    def step_poses(self, tool: np.ndarray, links: np.ndarray) -> None:
+        """One physics step with the tool's TCP and the link bodies moving to these 4x4 poses
+        in the shelf frame (``links`` (L, 4, 4), :data:`LINK_BODIES` order)."""
+        self.tool.set_kinematic_target(self.world_pose(tool))
+        for body, pose in zip(self.links.values(), links, strict=True):
+            body.set_kinematic_target(self.world_pose(pose))
+        self.scene.step()
+
+    def arm_contacts(self) -> list[tuple[str, str]]:
+        """(link, object id) of every arm link (the tool excepted) pressing on an object now."""
+        touching = []
+        for contact in self.scene.get_contacts():
+            names = [b.entity.name for b in contact.bodies]
+            link = next((n[4:] for n in names if n.startswith("arm:")), None)
+            other = next((self._object_of[n] for n in names if n in self._object_of), None)
+            if link is None or other is None:
+                continue
+            if any(np.linalg.norm(point.impulse) > 0.0 for point in contact.points):
+                touching.append((link, other))
+        return touching
 
     def settle(self, seconds: float) -> None:
         for _ in range(round(seconds / self.dt)):

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from staxbt.config import Config
+from staxbt.motion.kinematics import FetchArm
 from staxbt.render.camera import Camera
 from staxbt.render.observation import observe_state
 from staxbt.render.sensor import Sensor
@@ -52,10 +53,10 @@ from staxbt.robots.fetch.peer.controller import (
     within_goal_tolerance,
 )
 from staxbt.robots.fetch.peer.rosbridge import RosbridgeServer, encode_uint8, ros_time
-from staxbt.robots.fetch.touch import tcp_in_base
+from staxbt.robots.fetch.touch import links_in_base, tcp_in_base
 from staxbt.robots.reach import stations
 from staxbt.robots.sim.state import reconstruct
-from staxbt.robots.sim.world import ShelfWorld
+from staxbt.robots.sim.world import BODIES, ShelfWorld
 from staxbt.world.scene import Scene
 
 FAULTS = {
@@ -147,7 +148,9 @@ class FetchSim:
         self.missing = frozenset("/" + t.lstrip("/") for t in missing)  # topics never offered
         self.camera_model, self.log = camera, log
         self.stations = stations(config)
-        self._arm = self.stations.arms[0]
+        # Its own model of the arm: the physics thread computes forward kinematics with it,
+        # and a model's kinematics state must not be shared with a client in the same process.
+        self._arm = FetchArm(config, self.stations.placements[0])
         # The odom frame: base_link where the robot starts (station 0), in the shelf frame.
         self.shelf_odom = self._arm.base_pose.copy()
         self.base = np.zeros(3)  # x, y, yaw of base_link in odom
@@ -251,10 +254,10 @@ class FetchSim:
         self._move_arm(t)
         self._move_head(dt)
         self._move_base(dt)
-        tool = self._tool_pose()
-        self._update_suction(tool)
-        world_tool = self.world.world_pose(tool)
-        self.world.step(world_tool.p, world_tool.q)
+        bodies = self.base_in_shelf() @ links_in_base(self._arm, self.joints[0],
+                                                      self.joints[1:], BODIES)
+        self._update_suction(bodies[0])
+        self.world.step_poses(bodies[0], bodies[1:])
 
     def _move_arm(self, t: float) -> None:
         goal = self._arm_goal

@@ -1,0 +1,151 @@
+"""The whole arm in the physics and in the plan: a link meeting an object is the step's outcome,
+the planner keeps every link off the objects it believes in, and the hand filter drops before
+ranking only what the planner would refuse."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from staxbt.config import DEFAULT
+from staxbt.motion.collision import ShelfBox
+from staxbt.motion.kinematics import FetchArm
+from staxbt.motion.planner import KinematicFailure, MotionPlan
+from staxbt.motion.tool import working_pose
+from staxbt.perception.belief import perceive
+from staxbt.policies.base import make_policy
+from staxbt.robots.base import PHYSICAL_OUTCOMES
+from staxbt.robots.guarded import guarded_move
+from staxbt.robots.reach import (
+    ReachFilter,
+    believed_obstacles,
+    estimate,
+    plan_action,
+    stations,
+)
+from staxbt.robots.sim import SimRobot
+from staxbt.world.action import Action
+from staxbt.world.scene import Scene
+
+from helpers import box, generated, make_state
+
+CONFIG = DEFAULT
+# "a" at the back; "f", tall and thin, in front of it and 4-8 cm to its side: out of the
+# carried object's and the shaft's way, but in the palm's (14 cm wide, 23 cm behind the cup).
+BACK = box("a", (0.06, 0.06, 0.06), (0.0, -0.15, 0.0))
+FRONT = box("f", (0.04, 0.04, 0.15), (0.07, 0.10, 0.0))
+PALM_SHELF = make_state([BACK, FRONT])
+REARRANGE = Action("rearrange", "a", dx=-0.15, dy=0.0, lift_z=0.08, place_z=0.08,
+                   q=(0.0, -0.15, 0.06))
+
+
+def test_a_link_of_the_arm_meeting_an_object_in_physics_is_the_steps_outcome() -> None:
+    robot = SimRobot(CONFIG, Scene(PALM_SHELF))  # no belief: the plan knows of no objects
+    assert guarded_move(REARRANGE, PALM_SHELF, CONFIG)[1].status == "done"
+    outcome = robot.execute(REARRANGE)
+    assert outcome.status in PHYSICAL_OUTCOMES, outcome
+    assert "the arm's gripper_link met f in approach" in outcome.reason
+    assert ("f", "touched by the arm's gripper_link in approach") in outcome.details
+    moved = np.subtract(robot.true_state().get("f").position, FRONT.position)
+    assert np.linalg.norm(moved) > CONFIG.sim.knock_distance  # the palm really pushed it
+
+
+def test_without_the_object_in_the_palms_way_the_same_move_is_done() -> None:
+    alone = make_state([BACK])
+    assert SimRobot(CONFIG, Scene(alone)).execute(REARRANGE).status == "done"
+
+
+def test_the_planner_keeps_the_links_off_the_believed_objects() -> None:
+    robot = SimRobot(CONFIG, Scene(PALM_SHELF))
+    belief = perceive(robot.observe(), CONFIG)
+    executed, _ = guarded_move(REARRANGE, PALM_SHELF, CONFIG)
+    failure = plan_action(executed, PALM_SHELF.get("a"), CONFIG,
+                          obstacles=believed_obstacles(belief, "a"))
+    assert isinstance(failure, KinematicFailure)
+    assert "gripper_link would hit f (as believed)" in failure.reason
+    # The robot plans from its belief: told of it, it refuses instead of knocking f over.
+    robot.on_event("belief", belief)
+    outcome = robot.execute(REARRANGE)
+    assert outcome.kinematic and "would hit f" in outcome.reason
+    assert robot.true_state().get("f").position == pytest.approx(FRONT.position, abs=1e-3)
+
+
+def test_the_planner_refuses_a_path_whose_forearm_would_sweep_a_believed_object() -> None:
+    alone = make_state([BACK])
+    planned = plan_action(REARRANGE, alone.get("a"), CONFIG)
+    assert isinstance(planned.plan, MotionPlan)
+    arm = stations(CONFIG).arms[planned.station]
+    joints = planned.plan.joints
+    push_in = [s.name for s in planned.plan.segments].index("push in")
+    k = int(np.flatnonzero(joints.segment == push_in)[0])  # the forearm as the push in starts
+    forearm, wrist = arm.poses_of(joints.q[k], ("forearm_roll_link", "wrist_flex_link"))
+    # A small box 4.5 cm above the forearm's middle: inside its capsule (radius 5 cm), clear
+    # of every other link along the path.
+    centre = (forearm[:3, 3] + wrist[:3, 3]) / 2 + (0.0, 0.0, 0.045)
+    ghost = ShelfBox("ghost", tuple(centre - 0.01), tuple(centre + 0.01))
+    failure = plan_action(REARRANGE, alone.get("a"), CONFIG, obstacles=(ghost,))
+    assert isinstance(failure, KinematicFailure)
+    assert "forearm_roll_link would hit ghost (as believed)" in failure.reason
+
+
+def test_the_hand_stands_where_forward_kinematics_puts_it() -> None:
+    # The filter's premise: with the tool in the working orientation, the wrist, palm and
+    # tool are placed by the TCP alone, whatever solution the IK finds.
+    arm = FetchArm(CONFIG)
+    rng = np.random.default_rng(3)
+    solutions = 0
+    for _ in range(40):
+        tcp = np.array([rng.uniform(-0.35, 0.35), rng.uniform(-0.2, 0.4), rng.uniform(0.02, 0.4)])
+        for seed in arm.seeds()[:4]:
+            q = arm.ik(working_pose(tcp), seed)
+            if q is None:
+                continue
+            solutions += 1
+            for i, name in enumerate(arm.hand.links):
+                pose = arm.poses_of(q, (name,))[0]
+                g = arm._geometry(name)
+                centres = g.sphere_centres @ pose[:3, :3].T + pose[:3, 3]
+                mine = tcp + arm.hand.sphere_offsets[arm.hand.sphere_link == i]
+                assert np.abs(centres - mine).max(initial=0.0) < 1.5e-3  # IK's tolerance
+    assert solutions > 40
+
+
+def test_the_reach_filter_drops_what_the_palm_would_hit_and_names_it() -> None:
+    reach = ReachFilter(CONFIG)
+    crowded = perceive(SimRobot(CONFIG, Scene(PALM_SHELF)).observe(), CONFIG)
+    assert reach.why_not(crowded, REARRANGE) == "gripper_link would hit f in approach"
+    assert reach(crowded, [REARRANGE]) == []
+    alone = perceive(SimRobot(CONFIG, Scene(make_state([BACK]))).observe(), CONFIG)
+    assert reach(alone, [REARRANGE]) == [REARRANGE]
+
+
+def test_the_reach_filter_is_never_stricter_than_the_planner() -> None:
+    # On generated shelves every action the filter drops, the planner refuses too (from home,
+    # every station, the same believed objects): the filter checks the same links at the same
+    # places without the IK.
+    reach = ReachFilter(CONFIG)
+    dropped = 0
+    for scene in generated(10, 2, 0):
+        robot = SimRobot(CONFIG, scene)
+        belief = perceive(robot.observe(), CONFIG)
+        policy = make_policy("darss", CONFIG, robot.camera)
+        for action in policy.candidates(belief):
+            if reach.why_not(belief, action) is None:
+                continue
+            dropped += 1
+            result = plan_action(action, estimate(belief, action.object_id), CONFIG,
+                                 obstacles=believed_obstacles(belief, action.object_id))
+            assert isinstance(result, KinematicFailure), action
+    assert dropped >= 5
+
+
+def test_a_policy_paired_with_the_robot_ranks_only_what_the_hand_can_make() -> None:
+    robot = SimRobot(CONFIG, Scene(PALM_SHELF))
+    belief = perceive(robot.observe(), CONFIG)
+    policy = make_policy("darss", CONFIG, robot.camera)
+    everything = policy.candidates(belief)
+    policy.reach = robot.reach_filter
+    ranked = policy.rank(belief)
+    reach = ReachFilter(CONFIG)
+    assert ranked and all(reach.why_not(belief, a) is None for a in ranked)
+    assert len(ranked) < len(everything)
