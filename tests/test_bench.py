@@ -116,3 +116,24 @@ def test_bad_conditions_are_one_clear_error(tmp_path, label, capsys):
     assert main(["--policies", label, "--objects", "6", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and label in err and "Traceback" not in err
+
+
+def test_the_bench_on_physics_accounts_for_the_arm(tmp_path, capsys):
+    # One 6-object shelf on sim: its row names the robot and counts every attempt the arm
+    # made; the table adds the rows only physics has. Resuming on foss is refused.
+    args = ["--policies", "darss", "--objects", "6", "--trials", "1", "--workers", "1",
+            "--out", str(tmp_path)]
+    assert main(["--robot", "sim", *args]) == 0
+    (row,) = read_rows(tmp_path / "trials.csv")
+    assert row["robot"] == "sim" and int(row["steps"]) >= 1
+    # Every step and every attempt not made was an attempt; each kinematic failure too.
+    attempted = int(row["attempted_actions"])
+    assert attempted >= int(row["steps"]) + int(row["refused_attempts"])
+    assert attempted >= int(row["kinematic_failures"])
+    table = (tmp_path / "table.md").read_text()
+    for label in ("Kinematic failures", "Knocked / toppled", "Lost / off support",
+                  "Wall / step"):
+        assert f"|  | {label} |" in table
+    capsys.readouterr()
+    assert main(["--robot", "foss", *args]) == 2
+    assert "other robot" in capsys.readouterr().err

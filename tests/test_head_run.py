@@ -35,10 +35,9 @@ def test_the_config_is_the_head_camera_with_rgbd_segmentation() -> None:
 
 @pytest.mark.xfail(strict=True, reason=(
     "since the arm's links are checked against the believed objects and filtered before "
-    "ranking (issue 16), DARSS runs out of its 20 steps on this shelf: from step 6 on every "
-    "action scores 0 and the ones that would reveal the target are those whose palm would meet "
-    "seen10 or seen3 (true contacts: without the check the arm toppled seen3 at step 6 and "
-    "revealed the target at step 13)"))
+    "ranking (issue 16), DARSS runs out of its 20 steps on this shelf at visibility 0.22; the "
+    "hand filter refuses 169 actions there by believed objects, 138 of them true contacts "
+    "(benchmarks/bench_hand_refusals.py)"))
 def test_the_sim_robot_reveals_the_target_from_the_head_camera() -> None:
     out = subprocess.run([sys.executable, "-m", "staxbt.run", "--robot", "sim", "--config",
                           str(CONFIG)], cwd=ROOT, capture_output=True, text=True, timeout=600)

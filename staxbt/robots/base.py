@@ -101,7 +101,13 @@ class Motion:
 
 
 class Robot(Protocol):
-    """A robot facing a shelf."""
+    """A robot facing a shelf.
+
+    Optional, looked up with ``getattr``: ``on_event(event, value)`` hears the trial's events
+    (the "belief" a robot plans from), ``reach_filter`` drops from a policy's candidates what
+    its arm cannot make (:class:`staxbt.robots.reach.ReachFilter`), ``true_state`` and
+    ``true_visibility`` give a simulator's truth for evaluation.
+    """
 
     name: str
 

@@ -26,6 +26,12 @@ for robots without an arm state (``foss``).
 :func:`staxbt.robots.guarded.guarded_move` turns an action into the move the robot really
 makes; planning that move, not the requested one, keeps ``foss`` and ``sim`` on the same paths.
 
+From the belief (never hidden truth): :func:`believed_obstacles` are the other objects' outer
+prisms, which the planner keeps every link but the tool off; :func:`estimate` is the belief's
+object as the planner's; :class:`ReachFilter` drops, before a policy ranks them, the actions
+whose hand (wrist, palm, tool: placed by the path alone) would meet the shelf or a believed
+object — what the arm cannot make whatever its joints.
+
 Units: metres, seconds, radians; positions in the shelf frame.
 """
 

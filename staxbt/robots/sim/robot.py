@@ -5,11 +5,13 @@ A step
     :meth:`SimRobot.plan` predicts the guarded move of the action
     (:func:`staxbt.robots.guarded.guarded_move`: the first-order model on the true state, and
     the tool's own contacts; a refusal is returned, not executed), plans it over the base
-    stations, and samples it.
+    stations with every link but the tool kept off the other objects as the latest belief has
+    them (:meth:`on_event`), and samples it.
     :meth:`SimRobot.step` advances ``SimConfig.step_chunk`` s of simulated time per call and
     returns None while the motion runs; then the world settles for ``SimConfig.settle_time``
     and the settled poses are compared with the prediction
-    (:func:`~staxbt.robots.sim.outcomes.classify`).
+    (:func:`~staxbt.robots.sim.outcomes.classify`), with every contact of an arm link and an
+    object the physics reported on the way.
 
 The physics world is :mod:`staxbt.robots.sim.world`, the state rebuilt from it
 :mod:`staxbt.robots.sim.state`, the step's outcome :mod:`staxbt.robots.sim.outcomes` and
