@@ -223,18 +223,24 @@ class FetchArm:
         ``boxes``: the objects as the robot believes them."""
         return ShelfCollider(self._object_links, boxes)
 
+    def tool_collider(self, boxes: list[ShelfBox]) -> ShelfCollider:
+        """A collider of the tool alone against ``boxes``: for moves in which the tool is not
+        meant to touch anything (the joint-space transit)."""
+        return ShelfCollider([self._geometry(ARM_LINKS[-1])], boxes)
+
     def contact(self, q: np.ndarray, objects: ShelfCollider | None = None,
-                ) -> tuple[str, str, bool] | None:
+                tool: ShelfCollider | None = None) -> tuple[str, str, bool] | None:
         """(link, part, is the shelf) of the arm's first contact at ``q`` with the shelf or,
-        for the links of :data:`OBJECT_LINKS`, with ``objects`` (:meth:`object_collider`);
-        None when it touches neither. One forward kinematics for both."""
+        for the links of :data:`OBJECT_LINKS`, with ``objects`` (:meth:`object_collider`), or
+        for the tool with ``tool`` (:meth:`tool_collider`); None when it touches none. One
+        forward kinematics for all."""
         self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
         poses = self.base_pose @ np.array([self._link_matrix(i) for i in self._arm_links])
         hit = self.collider.first_hit(poses)
         if hit is not None:
             return hit[0], hit[1], True
-        if objects is not None:
-            hit = objects.first_hit(poses[:len(OBJECT_LINKS)])
+        for collider, links in ((objects, poses[:len(OBJECT_LINKS)]), (tool, poses[-1:])):
+            hit = None if collider is None else collider.first_hit(links)
             if hit is not None:
                 return hit[0], hit[1], False
         return None

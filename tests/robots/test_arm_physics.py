@@ -149,3 +149,17 @@ def test_a_policy_paired_with_the_robot_ranks_only_what_the_hand_can_make() -> N
     reach = ReachFilter(CONFIG)
     assert ranked and all(reach.why_not(belief, a) is None for a in ranked)
     assert len(ranked) < len(everything)
+
+
+def test_in_the_transit_the_tool_too_keeps_off_the_believed_objects() -> None:
+    # The joint-space transit from home to the entry pose is no move of the first-order model:
+    # the tool is not meant to touch anything there, so it is checked like every other link;
+    # along the tool's Cartesian segments its contacts are the first-order model's.
+    arm = FetchArm(CONFIG)
+    q = arm.home
+    (shaft,) = arm.poses_of(q, ("bluction_link",))
+    centre = shaft[:3, :3] @ np.array([0.2, 0.0, 0.0]) + shaft[:3, 3]  # on the shaft, near the tip
+    ghost = ShelfBox("ghost", tuple(centre - 0.005), tuple(centre + 0.005))
+    assert arm.contact(q, arm.object_collider([ghost])) is None  # the other links: clear
+    assert arm.contact(q, arm.object_collider([ghost]), arm.tool_collider([ghost])) == \
+        ("bluction_link", "ghost", False)
