@@ -37,8 +37,7 @@ from staxbt.world.generate import generate_scene, generate_scenes, scene_seed  #
 def _true_hit(robot: SimRobot, reach: ReachFilter, belief: Belief, action) -> bool:
     """Whether the hand meets a true object (the one the tool physically moves aside)."""
     moved = robot.resolve(action).object_id
-    others = tuple(ShelfBox(o.id, (o.prism.x0, o.prism.y0, o.prism.z0),
-                            (o.prism.x1, o.prism.y1, o.prism.z1))
+    others = tuple(ShelfBox.of_prism(o.id, o.prism)
                    for o in robot.true_state().all_objects() if o.id != moved)
     segments = tool_path(action, estimate(belief, action.object_id), reach.config)
     tcps, _ = path_samples(segments)

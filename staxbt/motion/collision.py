@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from staxbt.config import ShelfConfig
+from staxbt.world.geometry import Prism
 
 # TODO(config): move to MotionConfig (shelf construction, as the collision check models it)
 SHELF_WALL_THICKNESS = 0.02  # m: walls, floor, ceiling and back
@@ -36,6 +37,11 @@ class ShelfBox:
     name: str
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]
+
+    @classmethod
+    def of_prism(cls, name: str, p: Prism) -> ShelfBox:
+        """A prism's bounding box (a cylinder's too), named ``name``."""
+        return cls(name, (p.x0, p.y0, p.z0), (p.x1, p.y1, p.z1))
 
 
 def shelf_boxes(shelf: ShelfConfig, elevation: float) -> list[ShelfBox]:

@@ -214,9 +214,8 @@ class FetchArm:
 
     def shelf_contact(self, q: np.ndarray) -> tuple[str, str] | None:
         """(arm link, shelf part) of a contact between the moving arm and the shelf, or None."""
-        self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
-        poses = np.array([self._link_matrix(i) for i in self._arm_links])
-        return self.collider.first_hit(self.base_pose @ poses)
+        hit = self.contact(q)
+        return None if hit is None else (hit[0], hit[1])
 
     def object_collider(self, boxes: list[ShelfBox]) -> ShelfCollider:
         """A collider of the arm's links (the tool excepted, :data:`OBJECT_LINKS`) against

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
@@ -152,8 +152,10 @@ def plan(action: Action, obj: ShelfObject, arm: FetchArm, config: Config = DEFAU
         segments = tool_path(action, obj, config)
     except ValueError as exc:
         return KinematicFailure("path", str(exc))
+    # In the transit the tool must not meet any believed object either, the moved one included.
+    tool = arm.tool_collider([*obstacles, ShelfBox.of_prism(obj.id, obj.prism)])
     checks = _Checks(arm, arm.object_collider(list(obstacles)) if obstacles else None,
-                     arm.tool_collider([*obstacles, _box_of(obj)]) if obstacles else None)
+                     tool if obstacles else None)
     entry = working_pose(segments[0].start)
     best: _PlanError | None = None
     rejected: list[str] = []  # why the entry pose's solutions were refused
@@ -196,12 +198,12 @@ class _Checks:
 
     arm: FetchArm
     objects: ShelfCollider | None = None
-    tool: ShelfCollider | None = None  # the tool against every believed object (transit)
+    tool: ShelfCollider | None = None  # the tool against every believed object
+    transit: bool = False  # check ``tool`` too: the joint-space transit, where nothing is touched
 
-    def contact(self, q: np.ndarray, transit: bool = False) -> str | None:
-        """Why ``q`` touches the shelf or a believed object, or None; in the ``transit``
-        the tool is checked against the objects too (it is not meant to touch any there)."""
-        hit = self.arm.contact(q, self.objects, self.tool if transit else None)
+    def contact(self, q: np.ndarray) -> str | None:
+        """Why ``q`` touches the shelf or a believed object, or None."""
+        hit = self.arm.contact(q, self.objects, self.tool if self.transit else None)
         if hit is None:
             return None
         link, part, shelf = hit
@@ -249,7 +251,8 @@ def _plan_from(segments: list[Segment], first: np.ndarray, start_q: np.ndarray,
         knots.append((knots_s, knots_q))
         q = knots_q[-1]
     try:
-        pieces = [_joint_move("transit", start_q, first, arm, config, checks)]
+        pieces = [_joint_move("transit", start_q, first, arm, config,
+                              replace(checks, transit=True))]
     except _PlanError as failed:
         failed.progress += len(segments) + 1
         raise
@@ -437,7 +440,7 @@ def _joint_move(name: str, q0: np.ndarray, q1: np.ndarray, arm: FetchArm, config
     segment = Segment(name, as_point(poses[0][:3, 3]), as_point(poses[-1][:3, 3]), vacuum=False)
     if checks is not None:
         for k in _check_indices(q):
-            contact = checks.contact(q[k], transit=name == "transit")
+            contact = checks.contact(q[k])
             if contact is not None:
                 raise _PlanError(KinematicFailure(name, contact, int(k),
                                                as_point(poses[k][:3, 3])), 0.0)
@@ -489,12 +492,6 @@ def _assemble(pieces: list[_Piece]) -> MotionPlan:
     tool = ToolTrajectory(all_times, np.concatenate(positions), np.concatenate(rotations))
     return MotionPlan(tuple(p.segment for p in pieces), joints, tool,
                       tuple(p.speed_scale for p in pieces))
-
-def _box_of(obj: ShelfObject) -> ShelfBox:
-    """The moved object's prism as a box: in the transit the tool must not meet it either."""
-    p = obj.prism
-    return ShelfBox(obj.id, (p.x0, p.y0, p.z0), (p.x1, p.y1, p.z1))
-
 
 def _fmt(p: np.ndarray | tuple) -> str:
     return f"({p[0]:+.3f}, {p[1]:+.3f}, {p[2]:+.3f}) m"

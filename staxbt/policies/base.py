@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from staxbt.actions.generate import FULL, ActionSet, generate_actions
-from staxbt.actions.planning import scene_from_belief
+from staxbt.actions.planning import PlanningScene, scene_from_belief
 from staxbt.config import Config
 from staxbt.perception.belief import Belief
 from staxbt.render.camera import Camera
@@ -59,9 +59,12 @@ class PolicyBase:
         """
         return self._ties
 
-    def candidates(self, belief: Belief, kinds: ActionSet = FULL) -> list[Action]:
-        """The generated actions of ``kinds`` on the belief that the arm can make."""
-        actions = generate_actions(scene_from_belief(belief), self.config, self.camera, kinds)
+    def candidates(self, belief: Belief, kinds: ActionSet = FULL,
+                   scene: PlanningScene | None = None) -> list[Action]:
+        """The generated actions of ``kinds`` on the belief (its planning ``scene``, when the
+        caller has it) that the arm can make."""
+        scene = scene_from_belief(belief) if scene is None else scene
+        actions = generate_actions(scene, self.config, self.camera, kinds)
         return actions if self.reach is None else self.reach(belief, actions)
 
     def preprocess(self, state: ShelfState) -> ShelfState:

@@ -144,7 +144,7 @@ class Reveal(PolicyBase):
 
     def rank(self, belief: Belief) -> list[Action]:
         scene = scene_from_belief(belief)
-        actions = self.candidates(belief)
+        actions = self.candidates(belief, scene=scene)
         if not actions:
             return []
         root = root_node(belief, actions, self.camera,

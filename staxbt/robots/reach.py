@@ -143,9 +143,7 @@ def believed_obstacles(belief: Belief | None, moved: str) -> tuple[ShelfBox, ...
     """Every believed object but ``moved``, as its outer prism: what the arm must not touch."""
     if belief is None:
         return ()
-    return tuple(ShelfBox(o.id, (o.outer.x0, o.outer.y0, o.outer.z0),
-                          (o.outer.x1, o.outer.y1, o.outer.z1))
-                 for o in belief.objects if o.id != moved)
+    return tuple(b for oid, b in _boxes(belief).items() if oid != moved)
 
 
 class ReachFilter:
@@ -159,12 +157,16 @@ class ReachFilter:
         self.config = config
         self.hand = stations(config).arms[0].hand
         self.shelf = tuple(shelf_boxes(config.shelf, config.sim.shelf_elevation))
+        self._shelf_parts = frozenset(b.name for b in self.shelf)
 
     def __call__(self, belief: Belief, actions: list[Action]) -> list[Action]:
-        return [a for a in actions if self.why_not(belief, a) is None]
+        boxes = _boxes(belief)
+        return [a for a in actions if self.why_not(belief, a, boxes) is None]
 
-    def why_not(self, belief: Belief, action: Action) -> str | None:
-        """Why the hand cannot make ``action`` (None: it can, as far as the hand goes)."""
+    def why_not(self, belief: Belief, action: Action,
+                boxes: dict[str, ShelfBox] | None = None) -> str | None:
+        """Why the hand cannot make ``action`` (None: it can, as far as the hand goes);
+        ``boxes``: the belief's objects as boxes, when the caller has them."""
         obj = estimate(belief, action.object_id)
         if obj is None:
             return f"{action.object_id} is not in the belief"
@@ -173,11 +175,17 @@ class ReachFilter:
         except ValueError as exc:
             return str(exc)
         tcps, names = path_samples(segments)
-        objects = believed_obstacles(belief, action.object_id)
+        boxes = _boxes(belief) if boxes is None else boxes
+        objects = tuple(b for oid, b in boxes.items() if oid != action.object_id)
         tool = {("bluction_link", b.name) for b in objects}
         hit = self.hand.first_hit(tcps, self.shelf + objects, skip=tool)
         if hit is None:
             return None
         sample, link, part = hit
-        where = "the shelf's " + part if part in {b.name for b in self.shelf} else part
+        where = "the shelf's " + part if part in self._shelf_parts else part
         return f"{link} would hit {where} in {names[sample]}"
+
+
+def _boxes(belief: Belief) -> dict[str, ShelfBox]:
+    """Every believed object's outer prism as a box, by id."""
+    return {o.id: ShelfBox.of_prism(o.id, o.outer) for o in belief.objects}
