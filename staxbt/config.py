@@ -40,6 +40,7 @@ RENDERERS = ("project", "sapien")
 SENSOR_MODELS = ("ideal", "carmine", "l515")
 # Who segments a frame into objects (staxbt.perception.segmentation).
 SEGMENTATIONS = ("simulator", "rgbd")
+TORSO_RANGE = (0.0, 0.38615)  # m: torso_lift_joint's limits in assets/fetch/fetch_arm.urdf
 # Named poses of the sensing camera ([sensor] fields). "head": the Fetch's head camera about
 # 1.1 m above the ground with the shelf floor at SimConfig.shelf_elevation (0.55 m), 0.9 m in
 # front of the opening, tilted 17 degrees down so the whole opening and the back of the floor
@@ -308,7 +309,9 @@ class SimConfig:
     # another at base_speed (m/s) when an action cannot be planned from where it stands.
     base_stations: tuple[float, ...] = (0.0, -0.2, 0.2)
     base_y: float = 0.90  # m in front of the shelf centre, facing the opening
-    base_torso: float = 0.386  # m, torso lift
+    # The torso lift's heights (m) an action may be planned at, the first where it starts:
+    # every station is a base x and one of these (the lift moves at its joint limits).
+    base_torsos: tuple[float, ...] = (0.386,)
     base_speed: float = 0.2
     # The suction cup's hold (N; the heaviest generated object weighs 22 N) and how far (m) an
     # object may be pulled off the cup before the seal breaks.
@@ -353,7 +356,7 @@ class FetchConfig:
     # Where the base stands to look (m in front of the shelf centre, torso down): the head
     # camera then sees the whole opening from about its design pose (config.CAMERA_POSES).
     observe_y: float = 1.3
-    observe_torso: float = 0.0  # m; the arm acts with SimConfig.base_torso
+    observe_torso: float = 0.0  # m; the arm acts at one of SimConfig.base_torsos
     # The vacuum (kPa below ambient): the cup holds past hold_kpa (reached within
     # evacuation_s, else "no seal"); below part_kpa nothing is held (Schmalz's H1 / H2).
     hold_kpa: float = 40.0
@@ -610,9 +613,9 @@ def _validate_fetch(config: Config, fail: Fail) -> None:
              f"{f.part_kpa} and {f.hold_kpa}")
     if not 1 <= f.image_decimation <= 8:
         fail("[fetch] image_decimation", f"must lie in 1..8, got {f.image_decimation}")
-    if not 0 <= f.observe_torso <= 0.386:
-        fail("[fetch] observe_torso", f"must lie in the torso's range 0..0.386 m, got "
-             f"{f.observe_torso}")
+    if not TORSO_RANGE[0] <= f.observe_torso <= TORSO_RANGE[1]:
+        fail("[fetch] observe_torso", f"must lie in the torso's range {TORSO_RANGE[0]:g}.."
+             f"{TORSO_RANGE[1]:g} m, got {f.observe_torso}")
 
 
 def _validate_limits(config: Config, fail: Fail) -> None:
@@ -677,6 +680,13 @@ def _validate_physics(config: Config, fail: Fail) -> None:
         if not (math.isfinite(x) and abs(x) <= reach):
             fail("[sim] base_stations", f"a station must stand within {reach:g} m of the "
                  f"shelf's centre, got {x}")
+    if not sim.base_torsos or len(set(sim.base_torsos)) != len(sim.base_torsos):
+        fail("[sim] base_torsos", f"needs at least one height, none twice, got "
+             f"{list(sim.base_torsos)}")
+    for h in sim.base_torsos:
+        if not TORSO_RANGE[0] <= h <= TORSO_RANGE[1]:
+            fail("[sim] base_torsos", f"a height must lie in the torso's range "
+                 f"{TORSO_RANGE[0]:g}..{TORSO_RANGE[1]:g} m, got {h}")
     if not 0.3 <= sim.base_y <= 2.0:
         fail("[sim] base_y", f"must lie in [0.3, 2] m in front of the shelf, got {sim.base_y}")
     if not 0 <= sim.shelf_elevation <= 2.0:

@@ -70,6 +70,7 @@ def cases() -> list[tuple[str, str, list[str], dict[str, bytes]]]:
         "approach": _config("[motion]\napproach_distance = -0.1\n"),
         "timestep": _config("[sim]\ntimestep = 10.0\n"),
         "station": _config("[sim]\nbase_stations = [5.0]\n"),
+        "torso": _config("[sim]\nbase_torsos = [-0.1]\n"),
         "hue": _config("[objects]\nforbidden_hue = [70.0, 500.0]\n"),
         "gamma": _config("[policy]\nmcts_gamma = 5.0\n"),
         "pixels": _config("[camera]\nwidth = 100000\nheight = 100000\n"),

@@ -69,6 +69,8 @@ def test_partial_toml_keeps_defaults(tmp_path):
     ("not toml at all = = =\n", "not valid TOML"),
     ("[sim]\nrenderer = 'vulkan'\n", "[sim] renderer"),
     ("[sim]\nbase_stations = []\n", "[sim] base_stations"),
+    ("[sim]\nbase_torsos = [0.5]\n", "[sim] base_torsos"),
+    ("[sim]\nbase_torsos = [0.2, 0.2]\n", "[sim] base_torsos"),
     ("[sim]\nobject_friction = [0.2, 0.5]\n", "[sim] object_friction"),
     ("[sim]\nsuction_force = 0\n", "[sim] suction_force"),
     ("[motion]\nfoss_reach = 'yes'\n", "[motion] foss_reach"),

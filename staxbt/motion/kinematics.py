@@ -6,10 +6,11 @@ kinematics is staxbt's own: damped least squares on the tool centre point's 6-D 
 with the joints kept inside their limits (SAPIEN's built-in CLIK ignores them), warm-started
 from a seed, and checked by forward kinematics before it is returned.
 
-The torso is not an IK joint: it is set once per trial by the :class:`BasePlacement` (Fetch's
-torso moves at 0.1 m/s and its planning group usually leaves it out), so the arm has exactly
-seven joints and one redundant degree of freedom, and the base and torso are fixed obstacles
-that are checked against the shelf once.
+The torso is not an IK joint: its height is part of the :class:`BasePlacement`, one of
+``SimConfig.base_torsos`` chosen per action with the base's station (Fetch's torso moves at
+0.1 m/s, :func:`torso_move`, and its planning group usually leaves it out), so the arm has
+exactly seven joints and one redundant degree of freedom, and during a motion the base and
+torso are fixed obstacles that are checked against the shelf once.
 
 Frames and units: every pose is a 4x4 homogeneous matrix in the **shelf frame** (metres);
 joint vectors are the seven arm joints in :data:`ARM_JOINTS` order (radians).
@@ -17,6 +18,7 @@ joint vectors are the seven arm joints in :data:`ARM_JOINTS` order (radians).
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 import warnings
@@ -35,6 +37,7 @@ from staxbt.motion.collision import (
     shelf_boxes,
 )
 from staxbt.motion.hand import HAND_LINKS, Hand
+from staxbt.motion.timing import Timing, time_joint_move
 from staxbt.motion.tool import WORKING_ROTATION, working_pose
 
 with warnings.catch_warnings():
@@ -95,9 +98,16 @@ class BasePlacement:
     torso: float = 0.386
 
     @classmethod
+    def stations(cls, sim: SimConfig) -> tuple[BasePlacement, ...]:
+        """Every station facing the opening: each of ``sim.base_stations`` at each of
+        ``sim.base_torsos``, the base's x the slower loop (the first is where it starts)."""
+        return tuple(cls(x=x, y=sim.base_y, torso=h)
+                     for x in sim.base_stations for h in sim.base_torsos)
+
+    @classmethod
     def station(cls, sim: SimConfig, index: int = 0) -> BasePlacement:
-        """The placement at ``sim.base_stations[index]``, facing the opening."""
-        return cls(x=sim.base_stations[index], y=sim.base_y, torso=sim.base_torso)
+        """Station ``index`` of :meth:`stations`."""
+        return cls.stations(sim)[index]
 
     def base_pose(self, elevation: float) -> np.ndarray:
         """base_link in the shelf frame; the ground is ``elevation`` below the shelf floor."""
@@ -374,6 +384,41 @@ def rotation_vector(rot: np.ndarray) -> np.ndarray:
 def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
     """Angle (rad) between two rotation matrices."""
     return float(np.linalg.norm(rotation_vector(a.T @ b)))
+
+
+@dataclass(frozen=True)
+class TorsoLimits:
+    """The torso lift's range (m) and planning limits (m/s, m/s², m/s³)."""
+
+    lower: float
+    upper: float
+    velocity: float
+    acceleration: float
+    jerk: float
+
+
+@functools.cache
+def torso_limits(urdf_path: Path = URDF_PATH, limits_path: Path = LIMITS_PATH) -> TorsoLimits:
+    """The torso's range and hardware velocity from the URDF, its planning limits from the
+    TOML (the smaller velocity of the two)."""
+    joint = next(j for j in ElementTree.parse(urdf_path).getroot().iter("joint")
+                 if j.get("name") == TORSO_JOINT)
+    limit = joint.find("limit")
+    table = tomllib.loads(limits_path.read_text())[TORSO_JOINT]
+    return TorsoLimits(float(limit.get("lower")), float(limit.get("upper")),
+                       min(float(limit.get("velocity")), table["max_velocity"]),
+                       table["max_acceleration"], table["max_jerk"])
+
+
+def torso_move(start: float, end: float, sample_period: float) -> Timing:
+    """The torso's rest-to-rest move from ``start`` to ``end`` (m), ruckig-timed at its
+    limits; (T, 1) samples."""
+    lim = torso_limits()
+    for h in (start, end):
+        if not lim.lower - 1e-9 <= h <= lim.upper + 1e-9:
+            raise ValueError(f"torso height {h} m outside {lim.lower}..{lim.upper} m")
+    return time_joint_move(np.array([start]), np.array([end]), np.array([lim.velocity]),
+                           np.array([lim.acceleration]), np.array([lim.jerk]), sample_period)
 
 
 def _joint_limits(joints: list, urdf_path: Path, limits_path: Path) -> JointLimits:

@@ -18,10 +18,12 @@ execute, on 8 generated 10-object shelves (338 actions, scene seed 1):
 0.63, five stations at 0, ±0.15, ±0.3 m 0.70.) So staxbt uses a shelf floor 0.55 m above the
 ground and three stations (the defaults of ``SimConfig``).
 
-:func:`plan_action` tries the station the base stands at first, then the others nearest first,
-each from the arm's current joints (the arm keeps them while the base drives: it is outside the
-shelf between actions). :func:`reachable` is the same search from home at the middle station,
-for robots without an arm state (``foss``).
+:func:`plan_action` tries the station the base stands at first, then the others quickest to
+reach first, each from the arm's current joints (the arm keeps them while the base drives and
+the torso moves: it is outside the shelf between actions). A station is a base x and a torso
+height (``SimConfig.base_torsos``): the torso is chosen per action with the base, not by the IK.
+:func:`reachable` is the same search from home at the first station, for robots without an
+arm state (``foss``).
 
 :func:`staxbt.robots.guarded.guarded_move` turns an action into the move the robot really
 makes; planning that move, not the requested one, keeps ``foss`` and ``sim`` on the same paths.
@@ -45,9 +47,10 @@ import numpy as np
 from staxbt.config import Config
 from staxbt.motion.collision import ShelfBox, shelf_boxes
 from staxbt.motion.hand import path_samples
-from staxbt.motion.kinematics import BasePlacement, FetchArm
+from staxbt.motion.kinematics import BasePlacement, FetchArm, torso_move
 from staxbt.motion.path import tool_path
 from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
+from staxbt.motion.timing import Timing
 from staxbt.perception.belief import Belief
 from staxbt.world.action import Action
 from staxbt.world.objects import ShelfObject
@@ -62,13 +65,14 @@ class StationPlan:
 
 
 class Stations:
-    """The Fetch arm at every station of ``SimConfig.base_stations``, for one configuration
-    (build through :func:`stations`: the arms are loaded once per process and configuration)."""
+    """The Fetch arm at every station (a base x of ``SimConfig.base_stations`` and a torso
+    height of ``SimConfig.base_torsos``: :meth:`BasePlacement.stations`), for one
+    configuration (build through :func:`stations`: the arms are loaded once per process and
+    configuration)."""
 
     def __init__(self, config: Config) -> None:
         self.config = config
-        self.placements = tuple(BasePlacement.station(config.sim, i)
-                                for i in range(len(config.sim.base_stations)))
+        self.placements = BasePlacement.stations(config.sim)
         self.arms = tuple(FetchArm(config, p) for p in self.placements)
 
     def __len__(self) -> int:
@@ -80,13 +84,22 @@ class Stations:
         return self.arms[0].home
 
     def order(self, current: int) -> list[int]:
-        """Stations to try: ``current`` first, then the others nearest first."""
-        xs = [p.x for p in self.placements]
-        return sorted(range(len(xs)), key=lambda i: (abs(xs[i] - xs[current]), i))
+        """Stations to try: ``current`` first, then the others quickest to reach first."""
+        return sorted(range(len(self)), key=lambda i: (self.move_time(current, i), i))
 
     def drive_time(self, a: int, b: int) -> float:
-        """Seconds the base takes from station ``a`` to station ``b``."""
+        """Seconds the base takes to drive from station ``a`` to station ``b``."""
         return abs(self.placements[a].x - self.placements[b].x) / self.config.sim.base_speed
+
+    def torso_move(self, a: int, b: int) -> Timing:
+        """The torso's move from station ``a``'s height to station ``b``'s (ruckig)."""
+        return torso_move(self.placements[a].torso, self.placements[b].torso,
+                          self.config.motion.sample_period)
+
+    def move_time(self, a: int, b: int) -> float:
+        """Seconds from station ``a`` to station ``b``: the base drives while the torso
+        moves."""
+        return max(self.drive_time(a, b), self.torso_move(a, b).duration)
 
 
 @functools.lru_cache(maxsize=4)

@@ -4,17 +4,19 @@ ranking only what the planner would refuse."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from staxbt.config import DEFAULT
+from staxbt.config import DEFAULT, TORSO_RANGE
 from staxbt.motion.collision import ShelfBox
-from staxbt.motion.kinematics import FetchArm
-from staxbt.motion.planner import KinematicFailure, MotionPlan
+from staxbt.motion.kinematics import FetchArm, torso_limits, torso_move
+from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
 from staxbt.motion.tool import working_pose
 from staxbt.perception.belief import perceive
 from staxbt.policies.base import make_policy
-from staxbt.robots.base import PHYSICAL_OUTCOMES
+from staxbt.robots.base import PHYSICAL_OUTCOMES, Outcome
 from staxbt.robots.guarded import guarded_move
 from staxbt.robots.reach import (
     ReachFilter,
@@ -163,3 +165,45 @@ def test_in_the_transit_the_tool_too_keeps_off_the_believed_objects() -> None:
     assert arm.contact(q, arm.object_collider([ghost])) is None  # the other links: clear
     assert arm.contact(q, arm.object_collider([ghost]), arm.tool_collider([ghost])) == \
         ("bluction_link", "ghost", False)
+
+
+def test_the_torso_rises_within_its_limits_when_only_another_height_can_make_the_action(
+        ) -> None:
+    # From a lowered torso (0 m) the level tool cannot reach the shelf at all; at its top
+    # height it can: the torso is a planning variable chosen per action with the base.
+    config = replace(CONFIG, sim=replace(CONFIG.sim, base_stations=(0.0,),
+                                         base_torsos=(0.0, 0.386)))
+    shelf = make_state([BACK])
+    robot = SimRobot(config, Scene(shelf))
+    low, high = stations(config).arms
+    assert isinstance(plan(REARRANGE, BACK, low, config), KinematicFailure)
+    assert isinstance(plan(REARRANGE, BACK, high, config), MotionPlan)
+    motion = robot.plan(REARRANGE)
+    assert not isinstance(motion, Outcome), motion
+    robot.start(motion)
+    heights, times = [robot.world.arm.get_qpos()[0]], [0.0]
+    while (outcome := robot.step()) is None:
+        heights.append(robot.world.arm.get_qpos()[0])
+        times.append(times[-1] + config.sim.step_chunk)
+    assert outcome.status == "done", outcome
+    limits = torso_limits()
+    heights = np.array(heights)
+    assert heights[0] == pytest.approx(0.0, abs=1e-6)
+    assert heights[-1] == pytest.approx(0.386, abs=1e-4)
+    assert np.all(heights >= limits.lower - 1e-6) and np.all(heights <= limits.upper + 1e-6)
+    # Read every tick (0.25 s of simulated time): never faster than the joint's limit. The
+    # physics takes the joints at the trajectory's samples, so a reading lags by up to one.
+    speeds = np.abs(np.diff(heights)) / np.diff(times)
+    chunk, period = config.sim.step_chunk, config.motion.sample_period
+    assert speeds.max() <= limits.velocity * (chunk + period) / chunk + 1e-4
+    assert speeds.max() > 0.5 * limits.velocity  # it did move, at its speed
+
+
+def test_the_torsos_range_in_the_config_is_the_urdfs() -> None:
+    limits = torso_limits()
+    assert (limits.lower, limits.upper) == TORSO_RANGE
+    timing = torso_move(0.0, 0.386, CONFIG.motion.sample_period)
+    assert timing.positions[-1, 0] == pytest.approx(0.386)
+    assert np.abs(timing.velocities).max() <= limits.velocity + 1e-9
+    with pytest.raises(ValueError, match="torso height"):
+        torso_move(0.0, 0.5, CONFIG.motion.sample_period)

@@ -40,9 +40,8 @@ import numpy as np
 
 from staxbt.config import Config, ConfigError
 from staxbt.motion.collision import ShelfBox
-from staxbt.motion.kinematics import BasePlacement, FetchArm
+from staxbt.motion.kinematics import BasePlacement, FetchArm, torso_move
 from staxbt.motion.planner import KinematicFailure, plan, reset_plan
-from staxbt.motion.timing import time_joint_move
 from staxbt.perception.belief import Belief
 from staxbt.render.observation import Observation
 from staxbt.robots.base import (
@@ -82,7 +81,6 @@ from staxbt.world.objects import ShelfObject
 PREEMPTED, SUCCEEDED, ABORTED, REJECTED = 2, 3, 4, 5
 TICK = 0.25  # s of waiting per step() call: the tree keeps ticking while the robot moves
 POLL = 0.02  # s between checks of the drive's odometry (and of the valve while waiting)
-TORSO_LIMITS = (0.1, 0.5, 2.5)  # m/s, m/s^2, m/s^3 (fetch joint_limits.yaml; jerk: 5 x acc)
 GOAL_SLACK = 5.0  # s past a goal's duration before it counts as hung (Fetch: + 0.6 s)
 HEAD_TIMEOUT = 10.0
 SNAPSHOT_TIMEOUT = 5.0
@@ -300,9 +298,11 @@ class FetchRobot:
         return self.calibration.odom_shelf @ pose_in_shelf
 
     def _nearest_station(self) -> int:
+        """The station where the base stands (odometry) with the torso nearest its height."""
         base = np.linalg.inv(self.calibration.odom_shelf) @ self._base_in_odom()
-        xs = [p.x for p in self.stations.placements]
-        return int(np.argmin([abs(x - base[0, 3]) for x in xs]))
+        return min(range(len(self.stations)), key=lambda i: (
+            abs(self.stations.placements[i].x - base[0, 3]),
+            abs(self.stations.placements[i].torso - self.torso)))
 
     def _arm_here(self, station: BasePlacement) -> FetchArm:
         """The arm's model with its base where odometry says it stands (shelf frame)."""
@@ -482,9 +482,7 @@ class FetchRobot:
         q, torso = self._read_joints()
         if abs(torso - height) < 2e-3:
             return
-        v, a, j = TORSO_LIMITS
-        timing = time_joint_move(np.array([torso]), np.array([height]), np.array([v]),
-                                 np.array([a]), np.array([j]), self.config.motion.sample_period)
+        timing = torso_move(torso, height, self.config.motion.sample_period)
         path = np.column_stack((timing.positions[:, 0], np.repeat(q[None], len(timing.times),
                                                                   axis=0)))
         outcome = yield from self._follow(Piece("torso", timing.times, path), carrying=False)

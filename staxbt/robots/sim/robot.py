@@ -58,14 +58,15 @@ CONTACT_CHECK_STEPS = 6
 @dataclass(frozen=True)
 class _Track:
     """A motion sampled for the physics: sample ``times`` (N,) s; per sample the arm joints
-    ``q`` (N, 7) rad, the base x (N,) m in the shelf frame, the vacuum (N,) and the segment
-    name; and per physics step the world poses of the tool and of the arm's link bodies
-    (:data:`BODIES`: positions (M, B, 3) m, quaternions (M, B, 4) wxyz) and the index of the
-    sample it lies in."""
+    ``q`` (N, 7) rad, the base x (N,) m in the shelf frame, the torso height (N,) m, the vacuum
+    (N,) and the segment name; and per physics step the world poses of the tool and of the
+    arm's link bodies (:data:`BODIES`: positions (M, B, 3) m, quaternions (M, B, 4) wxyz) and
+    the index of the sample it lies in."""
 
     times: np.ndarray
     q: np.ndarray
     base_x: np.ndarray
+    torso: np.ndarray
     vacuum: np.ndarray
     segments: tuple[str, ...]
     positions: np.ndarray
@@ -267,32 +268,49 @@ class SimRobot(ShelfRobot):
         self.world.place_arm(arm.base_pose, arm.placement.torso, q)
 
     def _track(self, planned: StationPlan) -> _Track:
-        """Sample the base's drive to the plan's station (if it moves) and the plan."""
+        """Sample the move to the plan's station (the base drives, the torso moves) and the
+        plan."""
         period = self.config.motion.sample_period
         arms = self.stations
         joints = planned.plan.joints
         names = [planned.plan.segments[i].name for i in joints.segment]
         q, vacuum = joints.q, joints.vacuum
-        base_x = np.full(len(q), arms.placements[planned.station].x)
+        to = arms.placements[planned.station]
+        base_x, torso = np.full(len(q), to.x), np.full(len(q), to.torso)
         poses = [arms.arms[planned.station].poses_of(qk, BODIES) for qk in q]
-        drive = arms.drive_time(self.station, planned.station)
-        if drive > 0:
-            n = max(1, math.ceil(drive / period))
-            x0, x1 = arms.placements[self.station].x, arms.placements[planned.station].x
-            s = np.linspace(0.0, 1.0, n + 1)[:-1]
-            xs = x0 + (x1 - x0) * (3 * s**2 - 2 * s**3)  # smooth start and stop
+        if planned.station != self.station:
+            xs, hs = self._station_move(planned.station)
             start = arms.arms[self.station].poses_of(self.q, BODIES)
+            frm = arms.placements[self.station]
             shifted = [start.copy() for _ in xs]
-            for pose, x in zip(shifted, xs, strict=True):
-                pose[:, 0, 3] += x - x0
+            for pose, x, h in zip(shifted, xs, hs, strict=True):
+                # Every body hangs off the torso, which lifts along the base's (the shelf's) z.
+                pose[:, 0, 3] += x - frm.x
+                pose[:, 2, 3] += h - frm.torso
+            n = len(xs)
             q = np.concatenate((np.repeat(self.q[None], n, axis=0), q))
             vacuum = np.concatenate((np.zeros(n, dtype=bool), vacuum))
-            base_x = np.concatenate((xs, base_x))
+            base_x, torso = np.concatenate((xs, base_x)), np.concatenate((hs, torso))
             poses = shifted + poses
             names = ["drive"] * n + names
         times = np.arange(len(q)) * period
-        return _sample(times, q, base_x, vacuum, tuple(names), np.array(poses),
+        return _sample(times, q, base_x, torso, vacuum, tuple(names), np.array(poses),
                        self.world.dt, self.world.elevation)
+
+    def _station_move(self, station: int) -> tuple[np.ndarray, np.ndarray]:
+        """Base x and torso height (m) at each sample of the move to ``station``, its last
+        sample excluded: the base drives with a smooth start and stop while the torso follows
+        its ruckig profile."""
+        arms, period = self.stations, self.config.motion.sample_period
+        frm, to = arms.placements[self.station], arms.placements[station]
+        lift = arms.torso_move(self.station, station).positions[:, 0]
+        drive = arms.drive_time(self.station, station)
+        driving = max(1, math.ceil(drive / period)) if drive > 0 else 0
+        k = np.arange(max(driving, len(lift) - 1, 1))
+        s = np.minimum(k / driving, 1.0) if driving else np.ones(len(k))
+        xs = frm.x + (to.x - frm.x) * (3 * s**2 - 2 * s**3)
+        hs = lift[np.minimum(k, len(lift) - 1)]
+        return xs, hs
 
     def _physics_step(self, track: _Track, k: int, run: _Execution | None = None) -> None:
         sample = int(track.sample[k])
@@ -313,11 +331,9 @@ class SimRobot(ShelfRobot):
 
     def _on_sample(self, track: _Track, sample: int, run: _Execution | None) -> None:
         """Joints and base to this sample; the vacuum switched where it changes."""
-        station_x = track.base_x[sample]
-        arm = self.stations.arms[self.station]
-        base = arm.base_pose.copy()
-        base[0, 3] = station_x
-        self.world.place_arm(base, arm.placement.torso, track.q[sample])
+        base = self.stations.arms[self.station].base_pose.copy()
+        base[0, 3] = track.base_x[sample]
+        self.world.place_arm(base, track.torso[sample], track.q[sample])
         if run is None:
             return
         on = bool(track.vacuum[sample])
@@ -339,8 +355,9 @@ class SimRobot(ShelfRobot):
             run.lost.append((oid, f"the cup found no top face to grip in {segment}"))
 
 
-def _sample(times: np.ndarray, q: np.ndarray, base_x: np.ndarray, vacuum: np.ndarray,
-            names: tuple[str, ...], poses: np.ndarray, dt: float, elevation: float) -> _Track:
+def _sample(times: np.ndarray, q: np.ndarray, base_x: np.ndarray, torso: np.ndarray,
+            vacuum: np.ndarray, names: tuple[str, ...], poses: np.ndarray, dt: float,
+            elevation: float) -> _Track:
     """Body poses (``poses`` (N, B, 4, 4), shelf frame) at every physics step, linear
     (positions) and normalised-linear (orientations) between the trajectory's samples."""
     steps = max(1, math.ceil(times[-1] / dt - 1e-9))
@@ -360,7 +377,7 @@ def _sample(times: np.ndarray, q: np.ndarray, base_x: np.ndarray, vacuum: np.nda
     p = (1 - w) * positions[index] + w * positions[nxt]
     quat = (1 - w) * wxyz[index] + w * wxyz[nxt]
     quat /= np.linalg.norm(quat, axis=2, keepdims=True)
-    return _Track(times, q, base_x, vacuum, names, p.astype(np.float32),
+    return _Track(times, q, base_x, torso, vacuum, names, p.astype(np.float32),
                   quat.astype(np.float32), index)
 
 
