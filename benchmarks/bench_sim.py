@@ -12,7 +12,8 @@ and how many of them the arm-reset retry saved; and on ``sim`` the wall time per
 action (planning, physics and settling; one process per core, single-threaded libraries; goal
 <= 2 s). Scenes are the benchmark's (:func:`staxbt.world.generate.generate_scenes`, seed 0).
 The shelf floor stands ``--elevation`` m above the ground (``SimConfig.shelf_elevation`` by
-default).
+default); ``--torsos 0.386,0.2`` lets the arm act at those torso heights, chosen per action with
+the base's station (``SimConfig.base_torsos``: the default, one height).
 """
 
 from __future__ import annotations
@@ -108,12 +109,14 @@ def _median(values: list[float]) -> str:
     return f"{statistics.median(values):.1f}" if values else "-"
 
 
-def table(trials: list[Trial], n_objects: int, elevation: float) -> str:
+def table(trials: list[Trial], n_objects: int, config: Config) -> str:
     """The Markdown table of the figures, one column per robot."""
     by = {name: [t for t in trials if t.robot == name] for name in ROBOTS}
     count = len(by["sim"])
-    rows = [f"DARSS, {count} shelves of {n_objects} objects, shelf floor {elevation:.2f} m "
-            "above the ground", "", "| | " + " | ".join(ROBOTS) + " |",
+    torsos = ", ".join(f"{h:g}" for h in config.sim.base_torsos)
+    rows = [f"DARSS, {count} shelves of {n_objects} objects, shelf floor "
+            f"{config.sim.shelf_elevation:.2f} m above the ground, torso at {torsos} m", "",
+            "| | " + " | ".join(ROBOTS) + " |",
             "|---|" + "---|" * len(ROBOTS)]
 
     def row(label: str, cell) -> None:
@@ -156,6 +159,13 @@ def _percent(part: int, whole: int) -> str:
     return f"{100 * part / whole:.1f}" if whole else "-"
 
 
+def _heights(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(h) for h in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not comma-separated heights in m: {text!r}") from None
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--trials", type=int, default=50)
@@ -164,8 +174,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--elevation", type=float, default=DEFAULT.sim.shelf_elevation,
                         help="shelf floor height above the ground (m)")
+    parser.add_argument("--torsos", type=_heights, default=DEFAULT.sim.base_torsos,
+                        help="comma-separated torso heights the arm may act at (m)")
     args = parser.parse_args(argv)
-    config = DEFAULT.with_overrides(sim={"shelf_elevation": args.elevation})
+    config = DEFAULT.with_overrides(sim={"shelf_elevation": args.elevation,
+                                         "base_torsos": args.torsos})
     scenes = generate_scenes(args.objects, args.trials, args.seed, config,
                              visibility_for(config))
     jobs = [(name, config, scene) for scene in scenes for name in ROBOTS]
@@ -177,7 +190,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         _init_worker(cores[:1])
         trials = [run_trial(job) for job in jobs]
-    print(table(trials, args.objects, args.elevation))
+    print(table(trials, args.objects, config))
     print(f"\n({time.perf_counter() - start:.0f} s with {args.workers} worker(s))")
 
 

@@ -32,8 +32,8 @@ class Perceive(PortBehaviour):
                         description="the last step's outcome: where a blocked move met "
                         "something joins the belief"),
              input_port("action", "Action", default="{action}",
-                        description="the last step's action: a blocked one is not proposed "
-                        "again"),
+                        description="the last step's action: one that was blocked or lost "
+                        "its object is not proposed again"),
              output_port("error", "str", default="{failure}",
                          description="why the frame could not be used (no usable depth)"))
 
@@ -45,8 +45,7 @@ class Perceive(PortBehaviour):
         start = time.perf_counter()
         previous = self.get_optional("belief")
         outcome = self.get_optional("outcome")
-        blocked = self.get_optional("action") if getattr(outcome, "status", "") == "blocked" \
-            else None
+        blocked = self.get_optional("action") if getattr(outcome, "not_again", False) else None
         try:
             belief = perceive(self.context.robot.observe(), self.context.config, previous,
                               felt=getattr(outcome, "felt", None), blocked=blocked)

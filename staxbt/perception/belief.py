@@ -56,7 +56,7 @@ class Belief:
     tracks: Tracks | None = None  # the objects' identities (RGB-D segmentation)
     target_bound: Prism | None = None  # where the seen target lies (OccupancyModel.bound)
     felt: tuple[Prism, ...] = ()  # where the tool met something no estimate explains
-    blocked: tuple[Action, ...] = ()  # moves that met something: not to be proposed again
+    blocked: tuple[Action, ...] = ()  # moves that met something or lost their object: not again
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -94,8 +94,8 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
              felt: Prism | None = None, blocked: Action | None = None) -> Belief:
     """The belief after ``observation``; ``previous`` carries the occupancy history, the
     objects' identities and what the tool felt; ``felt`` is where the last step's tool met
-    something, ``blocked`` the move that met it (not proposed again: where the estimates are
-    wrong, it would be blocked again)."""
+    something, ``blocked`` the move that met it or lost its object off the cup (not proposed
+    again: where the estimates are wrong, it would end the same way again)."""
     frame, config, rectified, backs = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame

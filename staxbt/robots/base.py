@@ -90,6 +90,13 @@ class Outcome:
     def kinematic(self) -> bool:
         return self.status == KINEMATIC_FAILURE
 
+    @property
+    def not_again(self) -> bool:
+        """The same move would end the same way where the estimates are what they are: it met
+        something before its object moved, or its object came off the cup (a grasp the cup
+        could not make or hold); perception keeps it out of the next proposals."""
+        return self.status in ("blocked", "suction_lost")
+
 
 @dataclass(frozen=True)
 class Motion:

@@ -17,8 +17,8 @@ from staxbt.motion.kinematics import sapien
 from staxbt.motion.path import PUSH_GAP
 from staxbt.motion.planner import KinematicFailure
 from staxbt.motion.tool import DEFAULT_TOOL, working_pose
-from staxbt.perception.belief import perceive
-from staxbt.policies.base import make_policy
+from staxbt.perception.belief import Belief, perceive
+from staxbt.policies.base import PolicyBase, make_policy
 from staxbt.robots.base import Motion, Outcome
 from staxbt.robots.foss import FossRobot
 from staxbt.robots.guarded import as_executed, guarded_move
@@ -442,3 +442,28 @@ def test_on_generated_shelves_physics_does_what_the_guarded_model_predicts() -> 
         executed += len(outcomes)
         tool_stops += sum("the tool met" in o.reason for o in outcomes)
     assert executed >= 8 and tool_stops >= 1
+
+
+def test_a_move_whose_object_came_off_the_cup_is_not_proposed_again() -> None:
+    # Too heavy for the cup: every suction move loses its object near where it stood, and
+    # the same move would lose it again; like a blocked move, perception keeps it out.
+    heavy = CONFIG.with_overrides(objects={"density": 20000.0})
+    robot = SimRobot(heavy, Scene(SHELF))
+    result = run_episode(robot, _SuctionFirst(heavy, robot.camera), heavy, horizon=3)
+    lost = [k for k, r in enumerate(result.records) if r.outcome.status == "suction_lost"]
+    assert len(lost) >= 2, [r.outcome for r in result.records]
+    for k in lost:
+        a = result.records[k].action
+        for later in result.records[k + 1:]:
+            b = later.action
+            assert not ((a.kind, a.object_id, a.support) == (b.kind, b.object_id, b.support)
+                        and abs(a.q[0] + a.dx - b.q[0] - b.dx) < 0.01
+                        and abs(a.q[1] + a.dy - b.q[1] - b.dy) < 0.01), (a, b)
+
+
+class _SuctionFirst(PolicyBase):
+    """The generated suction moves in the generator's order, then the pushes: the same
+    ranking for the same belief, so a move that is not excluded comes first again."""
+
+    def rank(self, belief: Belief) -> list[Action]:
+        return sorted(self.candidates(belief), key=lambda a: not a.is_suction)
