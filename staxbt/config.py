@@ -253,6 +253,13 @@ class ActionConfig:
     pull_out_margin: float = 0.02  # a pulled-out object clears the opening by this much
     contact_tolerance: float = 1e-6  # overlaps thinner than this are touching, not colliding
     push_max_height: float = 0.04  # the blade pushes at min(h/2, this) above the bottom
+    # Not proposed when true: a move that would put the shelf back as it was seen at an
+    # earlier step (every seen object within revisit_tolerance m of where it stood then).
+    # Seen again, that arrangement adds nothing to the history P'_t; a greedy score that
+    # counts columns another object hides too can swing one object back and forth forever.
+    # Off by default: the paper's tables were computed without it.
+    prune_revisits: bool = False
+    revisit_tolerance: float = 0.02
 
     def push_height(self, object_height: float) -> float:
         """Height (m) above an object's bottom at which the blade pushes it."""
@@ -560,7 +567,8 @@ def validate(config: Config, source: str = "config") -> None:
         fail("[episode] horizon", "horizons must be at least 1")
     if config.actions.bins < 1:
         fail("[actions] bins", f"must be at least 1, got {config.actions.bins}")
-    for name in ("tool_clearance", "tool_width", "pull_out_margin", "push_max_height"):
+    for name in ("tool_clearance", "tool_width", "pull_out_margin", "push_max_height",
+                 "revisit_tolerance"):
         positive("actions", name)
     if config.policy.mcts_depth < 1 or config.policy.mcts_rollouts < 1:
         fail("[policy] mcts_depth/mcts_rollouts", "must be at least 1")

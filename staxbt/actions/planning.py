@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from staxbt.actions.prediction import View
-from staxbt.perception.belief import Belief
+from staxbt.perception.belief import Arrangement, Belief
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism
 from staxbt.world.objects import FLOOR
@@ -56,6 +56,7 @@ class PlanningScene:
     view: View | None = None  # the observation masks are predicted against
     redrawn: bool = False  # from a frame perception drew itself (Belief.redrawn)
     blocked: tuple[Action, ...] = ()  # moves that met something (Belief.blocked)
+    visited: tuple[Arrangement, ...] = ()  # the arrangements seen so far (Belief.visited)
 
 
 def scene_from_belief(belief: Belief) -> PlanningScene:
@@ -89,7 +90,7 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
     names = (["(target)"] if bound else []) + [f"(felt {k + 1})" for k in range(len(belief.felt))]
     return PlanningScene(tuple(out), tuple(known), tuple(names),
                          view=View(obs.depth, obs.segmentation), redrawn=belief.redrawn,
-                         blocked=belief.blocked)
+                         blocked=belief.blocked, visited=belief.visited)
 
 
 def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,

@@ -39,6 +39,16 @@ from staxbt.render.observation import Observation
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism, collide
 
+# Where every seen object stood at one step: (id, x, y, z) of its inner prism's bottom centre
+# (shelf frame, m), by id.
+Arrangement = tuple[tuple[str, float, float, float], ...]
+
+
+def arrangement(objects: tuple[ObservedObject, ...]) -> Arrangement:
+    """The arrangement of ``objects``."""
+    return tuple(sorted((o.id, (o.inner.x0 + o.inner.x1) / 2, (o.inner.y0 + o.inner.y1) / 2,
+                         o.inner.z0) for o in objects))
+
 
 @dataclass(frozen=True)
 class Belief:
@@ -57,6 +67,7 @@ class Belief:
     target_bound: Prism | None = None  # where the seen target lies (OccupancyModel.bound)
     felt: tuple[Prism, ...] = ()  # where the tool met something no estimate explains
     blocked: tuple[Action, ...] = ()  # moves that met something or lost their object: not again
+    visited: tuple[Arrangement, ...] = ()  # every step's arrangement, this one last
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -131,7 +142,8 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                   target_ratio=ratio, delivered=observation if frame is not observation else None,
                   tracks=tracks, target_bound=bound, felt=touched,
                   blocked=_once((*(previous.blocked if previous else ()),
-                                 *([blocked] if blocked else []))))
+                                 *([blocked] if blocked else []))),
+                  visited=(*(previous.visited if previous else ()), arrangement(objects)))
 
 
 def _once(actions: tuple[Action, ...]) -> tuple[Action, ...]:
