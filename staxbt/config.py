@@ -253,11 +253,11 @@ class ActionConfig:
     pull_out_margin: float = 0.02  # a pulled-out object clears the opening by this much
     contact_tolerance: float = 1e-6  # overlaps thinner than this are touching, not colliding
     push_max_height: float = 0.04  # the blade pushes at min(h/2, this) above the bottom
-    # Not proposed when true: a move that would put the shelf back as it was seen at an
-    # earlier step (every seen object within revisit_tolerance m of where it stood then).
-    # Seen again, that arrangement adds nothing to the history P'_t; a greedy score that
-    # counts columns another object hides too can swing one object back and forth forever.
-    # Off by default: the paper's tables were computed without it.
+    # Not proposed when true: a move that would put the shelf back as it was after an earlier
+    # step, or leave it as it is (by the moves done since, every object's net displacement
+    # within revisit_tolerance m). Seen again, that arrangement adds nothing to the history
+    # P'_t; a greedy score that counts columns another object hides too can swing one object
+    # back and forth forever. Off by default: the paper's tables were computed without it.
     prune_revisits: bool = False
     revisit_tolerance: float = 0.02
 

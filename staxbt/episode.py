@@ -144,7 +144,8 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         blind = None
         try:
             belief = perceive(robot.observe(), config, belief, felt=outcome.felt,
-                              blocked=action if outcome.not_again else None)
+                              blocked=action if outcome.not_again else None,
+                              done=action if outcome.status == "done" else None)
             if heard is not None:
                 heard("belief", belief)
         except NoUsableDepthError as exc:

@@ -362,44 +362,21 @@ def _same_move(a: Action, b: Action) -> bool:
         abs(a.q[1] + a.dy - b.q[1] - b.dy) < _SAME_SPOT
 
 
-class _Revisits:
-    """Whether a move leaves the shelf as it was seen at this or an earlier step: the moved
-    object where it stood then and every other seen object where it stands now, all within
-    ``tolerance``, with the same objects seen."""
-
-    def __init__(self, scene: PlanningScene, tolerance: float) -> None:
-        self.ids = sorted(o.id for o in scene.objects)
-        self.row = {oid: k for k, oid in enumerate(self.ids)}
-        now = {o.id: o.inner for o in scene.objects}
-        current = np.array([_bottom_centre(now[oid]) for oid in self.ids])
-        self._current = current
-        self.tolerance = tolerance
-        self.earlier: list[tuple[np.ndarray, np.ndarray]] = []  # (positions, where they differ)
-        for seen in scene.visited:  # now's own too: a move that changes nothing
-            if [oid for oid, *_ in seen] != self.ids:
-                continue
-            positions = np.array([p for _, *p in seen])
-            off = np.any(np.abs(positions - current) > tolerance, axis=1)
-            if off.sum() <= 1:  # only the moved object may stand elsewhere
-                self.earlier.append((positions, off))
-
-    def __call__(self, action: Action) -> bool:
-        k = self.row.get(action.object_id)
-        if k is None or not self.earlier:
-            return False
-        for positions, off in self.earlier:
-            if off.sum() - off[k]:
-                continue  # another object stood elsewhere then
-            if np.all(np.abs(self._moved(k, action) - positions[k]) <= self.tolerance):
-                return True
-        return False
-
-    def _moved(self, k: int, action: Action) -> np.ndarray:
-        return self._current[k] + (action.dx, action.dy, action.dz)
+def _revisits(action: Action, moves: tuple[Action, ...], tolerance: float) -> bool:
+    """Whether ``action`` puts the shelf back as it was after one of ``moves`` (the steps done
+    as asked since the last that was not), or leaves it as it is: every object's displacement
+    over the steps since then, the action's included, within ``tolerance`` of none."""
+    net = {action.object_id: _displacement(action)}
+    for step in (None, *reversed(moves)):
+        if step is not None:
+            net[step.object_id] = net.get(step.object_id, np.zeros(3)) + _displacement(step)
+        if all(np.all(np.abs(d) <= tolerance) for d in net.values()):
+            return True
+    return False
 
 
-def _bottom_centre(p: Prism) -> tuple[float, float, float]:
-    return ((p.x0 + p.x1) / 2, (p.y0 + p.y1) / 2, p.z0)
+def _displacement(action: Action) -> np.ndarray:
+    return np.array((action.dx, action.dy, action.dz))
 
 
 def generate_actions(scene: PlanningScene, config: Config, camera: Camera,
@@ -417,9 +394,9 @@ def generate_actions(scene: PlanningScene, config: Config, camera: Camera,
             actions += gen.suction(o, kinds)
     if scene.blocked:
         actions = [a for a in actions if not any(_same_move(a, b) for b in scene.blocked)]
-    if config.actions.prune_revisits and scene.visited:
-        revisits = _Revisits(scene, config.actions.revisit_tolerance)
-        actions = [a for a in actions if not revisits(a)]
+    if config.actions.prune_revisits:
+        tolerance = config.actions.revisit_tolerance
+        actions = [a for a in actions if not _revisits(a, scene.moves, tolerance)]
     bound = action_bound(len(scene.objects), config.actions.bins)
     if len(actions) > bound:
         raise AssertionError(f"{len(actions)} actions exceed the bound (2 + B) N + N^2 = {bound}")

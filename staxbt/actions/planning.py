@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from staxbt.actions.prediction import View
-from staxbt.perception.belief import Arrangement, Belief
+from staxbt.perception.belief import Belief
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism
 from staxbt.world.objects import FLOOR
@@ -56,7 +56,7 @@ class PlanningScene:
     view: View | None = None  # the observation masks are predicted against
     redrawn: bool = False  # from a frame perception drew itself (Belief.redrawn)
     blocked: tuple[Action, ...] = ()  # moves that met something (Belief.blocked)
-    visited: tuple[Arrangement, ...] = ()  # the arrangements seen so far (Belief.visited)
+    moves: tuple[Action, ...] = ()  # the steps done as asked since the last that was not
 
 
 def scene_from_belief(belief: Belief) -> PlanningScene:
@@ -90,7 +90,7 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
     names = (["(target)"] if bound else []) + [f"(felt {k + 1})" for k in range(len(belief.felt))]
     return PlanningScene(tuple(out), tuple(known), tuple(names),
                          view=View(obs.depth, obs.segmentation), redrawn=belief.redrawn,
-                         blocked=belief.blocked, visited=belief.visited)
+                         blocked=belief.blocked, moves=belief.moves)
 
 
 def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,

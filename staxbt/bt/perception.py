@@ -45,10 +45,12 @@ class Perceive(PortBehaviour):
         start = time.perf_counter()
         previous = self.get_optional("belief")
         outcome = self.get_optional("outcome")
-        blocked = self.get_optional("action") if getattr(outcome, "not_again", False) else None
+        action = self.get_optional("action")
+        blocked = action if getattr(outcome, "not_again", False) else None
+        done = action if getattr(outcome, "status", "") == "done" else None
         try:
             belief = perceive(self.context.robot.observe(), self.context.config, previous,
-                              felt=getattr(outcome, "felt", None), blocked=blocked)
+                              felt=getattr(outcome, "felt", None), blocked=blocked, done=done)
         except NoUsableDepthError as exc:  # the tree decides what to do about a blind frame
             self.set_output("error", str(exc))
             self.feedback_message = str(exc)

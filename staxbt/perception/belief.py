@@ -39,16 +39,6 @@ from staxbt.render.observation import Observation
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism, collide
 
-# Where every seen object stood at one step: (id, x, y, z) of its inner prism's bottom centre
-# (shelf frame, m), by id.
-Arrangement = tuple[tuple[str, float, float, float], ...]
-
-
-def arrangement(objects: tuple[ObservedObject, ...]) -> Arrangement:
-    """The arrangement of ``objects``."""
-    return tuple(sorted((o.id, (o.inner.x0 + o.inner.x1) / 2, (o.inner.y0 + o.inner.y1) / 2,
-                         o.inner.z0) for o in objects))
-
 
 @dataclass(frozen=True)
 class Belief:
@@ -67,7 +57,9 @@ class Belief:
     target_bound: Prism | None = None  # where the seen target lies (OccupancyModel.bound)
     felt: tuple[Prism, ...] = ()  # where the tool met something no estimate explains
     blocked: tuple[Action, ...] = ()  # moves that met something or lost their object: not again
-    visited: tuple[Arrangement, ...] = ()  # every step's arrangement, this one last
+    # The moves of the steps since the last one not done as asked (blocked, stopped, a physical
+    # outcome), oldest first: the shelf as it was after any of them is known exactly.
+    moves: tuple[Action, ...] = ()
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -102,11 +94,14 @@ class Belief:
 
 
 def perceive(observation: Observation, config: Config, previous: Belief | None = None,
-             felt: Prism | None = None, blocked: Action | None = None) -> Belief:
+             felt: Prism | None = None, blocked: Action | None = None,
+             done: Action | None = None) -> Belief:
     """The belief after ``observation``; ``previous`` carries the occupancy history, the
     objects' identities and what the tool felt; ``felt`` is where the last step's tool met
     something, ``blocked`` the move that met it or lost its object off the cup (not proposed
-    again: where the estimates are wrong, it would end the same way again)."""
+    again: where the estimates are wrong, it would end the same way again), ``done`` the last
+    step's move when it was done as asked (None after a step that was not: the chain of
+    :attr:`Belief.moves` starts again)."""
     frame, config, rectified, backs = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame
@@ -143,7 +138,7 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                   tracks=tracks, target_bound=bound, felt=touched,
                   blocked=_once((*(previous.blocked if previous else ()),
                                  *([blocked] if blocked else []))),
-                  visited=(*(previous.visited if previous else ()), arrangement(objects)))
+                  moves=(*(previous.moves if previous else ()), done) if done else ())
 
 
 def _once(actions: tuple[Action, ...]) -> tuple[Action, ...]:
