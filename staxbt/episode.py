@@ -145,7 +145,7 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         try:
             belief = perceive(robot.observe(), config, belief, felt=outcome.felt,
                               blocked=action if outcome.not_again else None,
-                              done=action if outcome.status == "done" else None)
+                              done=outcome.known_move(action))
             if heard is not None:
                 heard("belief", belief)
         except NoUsableDepthError as exc:

@@ -5,6 +5,8 @@ from the estimates, which change with what hides what."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,7 @@ from staxbt.episode import run_episode
 from staxbt.perception.belief import perceive
 from staxbt.policies.base import make_policy
 from staxbt.render.camera import Camera
+from staxbt.robots.base import Outcome
 from staxbt.robots.foss import FossRobot
 from staxbt.world.action import Action
 from staxbt.world.scene import Scene
@@ -99,12 +102,22 @@ def test_episodes_never_return_the_shelf_to_an_arrangement_they_left(n: int) -> 
                              PRUNE, PRUNE.horizon(n))
         chain: list[Action] = []
         for record in result.records:
-            if record.outcome.status != "done":
+            known = record.outcome.known_move(record.action)
+            if known is None:
                 chain = []
                 continue
-            net: dict[str, np.ndarray] = {}
-            for step in reversed([*chain, record.action]):
-                net[step.object_id] = net.get(step.object_id, np.zeros(3)) + np.array(
-                    (step.dx, step.dy, step.dz))
-                assert not all(np.all(np.abs(d) <= TOL) for d in net.values()), record
-            chain.append(record.action)
+            if record.outcome.status == "done":  # a blocked step was meant to move
+                net: dict[str, np.ndarray] = {}
+                for step in reversed([*chain, known]):
+                    net[step.object_id] = net.get(step.object_id, np.zeros(3)) + np.array(
+                        (step.dx, step.dy, step.dz))
+                    assert not all(np.all(np.abs(d) <= TOL) for d in net.values()), record
+            chain.append(known)
+
+
+def test_a_blocked_step_moved_nothing_and_keeps_what_the_robot_knows() -> None:
+    move = Action("push", "a", dx=0.1)
+    assert Outcome("done").known_move(move) == move
+    assert Outcome("blocked").known_move(move) == replace(move, dx=0.0)
+    for status in ("stopped", "knocked", "toppled", "suction_lost", "off_support"):
+        assert Outcome(status).known_move(move) is None

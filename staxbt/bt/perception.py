@@ -47,7 +47,8 @@ class Perceive(PortBehaviour):
         outcome = self.get_optional("outcome")
         action = self.get_optional("action")
         blocked = action if getattr(outcome, "not_again", False) else None
-        done = action if getattr(outcome, "status", "") == "done" else None
+        known = getattr(outcome, "known_move", None)
+        done = known(action) if known is not None and action is not None else None
         try:
             belief = perceive(self.context.robot.observe(), self.context.config, previous,
                               felt=getattr(outcome, "felt", None), blocked=blocked, done=done)

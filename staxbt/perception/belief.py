@@ -57,8 +57,9 @@ class Belief:
     target_bound: Prism | None = None  # where the seen target lies (OccupancyModel.bound)
     felt: tuple[Prism, ...] = ()  # where the tool met something no estimate explains
     blocked: tuple[Action, ...] = ()  # moves that met something or lost their object: not again
-    # The moves of the steps since the last one not done as asked (blocked, stopped, a physical
-    # outcome), oldest first: the shelf as it was after any of them is known exactly.
+    # The moves of the steps since the last one not done as asked (stopped, a physical outcome),
+    # oldest first, a blocked one as a move of nothing: the shelf as it was after any of them
+    # is known exactly.
     moves: tuple[Action, ...] = ()
     _by_id: dict[str, ObservedObject] = field(init=False, repr=False, compare=False)
 
@@ -100,8 +101,8 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
     objects' identities and what the tool felt; ``felt`` is where the last step's tool met
     something, ``blocked`` the move that met it or lost its object off the cup (not proposed
     again: where the estimates are wrong, it would end the same way again), ``done`` the last
-    step's move when it was done as asked (None after a step that was not: the chain of
-    :attr:`Belief.moves` starts again)."""
+    step's move as far as it is known exactly (``Outcome.known_move``; None after a step that
+    was not: the chain of :attr:`Belief.moves` starts again)."""
     frame, config, rectified, backs = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame

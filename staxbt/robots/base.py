@@ -90,6 +90,16 @@ class Outcome:
     def kinematic(self) -> bool:
         return self.status == KINEMATIC_FAILURE
 
+    def known_move(self, action: Action) -> Action | None:
+        """What the step did to the shelf as far as the robot knows it exactly: ``action`` when
+        it was done as asked, a move of nothing when it was blocked before its object moved,
+        None when it was anything else."""
+        if self.status == "done":
+            return action
+        if self.status == "blocked":
+            return replace(action, dx=0.0, dy=0.0, dz=0.0)
+        return None
+
     @property
     def not_again(self) -> bool:
         """The same move would end the same way where the estimates are what they are: it met
