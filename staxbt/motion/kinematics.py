@@ -411,12 +411,12 @@ def torso_limits(urdf_path: Path = URDF_PATH, limits_path: Path = LIMITS_PATH) -
 
 
 def torso_move(start: float, end: float, sample_period: float) -> Timing:
-    """The torso's rest-to-rest move from ``start`` to ``end`` (m), ruckig-timed at its
-    limits; (T, 1) samples."""
+    """The torso's rest-to-rest move from ``start`` (where it is: a measured height may lie a
+    hair outside the range) to ``end`` (m, inside the range), ruckig-timed at its limits;
+    (T, 1) samples."""
     lim = torso_limits()
-    for h in (start, end):
-        if not lim.lower - 1e-9 <= h <= lim.upper + 1e-9:
-            raise ValueError(f"torso height {h} m outside {lim.lower}..{lim.upper} m")
+    if not lim.lower - 1e-9 <= end <= lim.upper + 1e-9:
+        raise ValueError(f"torso height {end} m outside {lim.lower}..{lim.upper} m")
     return time_joint_move(np.array([start]), np.array([end]), np.array([lim.velocity]),
                            np.array([lim.acceleration]), np.array([lim.jerk]), sample_period)
 
