@@ -86,6 +86,7 @@ FAULTS = {
     "silent-status": (False, None, "robot fault: the arm controller is silent"),
     "nan-joints": (False, None, "robot fault: invalid joint state: shoulder_pan_joint is null"),
     "drop-socket": (False, None, "robot fault: lost the ROS bridge"),
+    "base-stuck": (False, None, "robot fault: the base made no progress for 5 s"),
 }
 
 

@@ -82,6 +82,9 @@ PREEMPTED, SUCCEEDED, ABORTED, REJECTED = 2, 3, 4, 5
 TICK = 0.25  # s of waiting per step() call: the tree keeps ticking while the robot moves
 POLL = 0.02  # s between checks of the drive's odometry (and of the valve while waiting)
 GOAL_SLACK = 5.0  # s past a goal's duration before it counts as hung (Fetch: + 0.6 s)
+# s (wall clock) a drive's phase may go without getting 1 drive tolerance nearer its goal (a
+# heading at 0.3 m per rad) before the base counts as stuck: blocked, or not hearing cmd_vel.
+DRIVE_STALL = 5.0
 HEAD_TIMEOUT = 10.0
 SNAPSHOT_TIMEOUT = 5.0
 SHELF_CENTRE = (0.0, 0.0, 0.15)  # m, shelf frame: where the head looks
@@ -551,11 +554,13 @@ class FetchRobot:
         turn_tol = tol / 0.3
         for phase in ("aim", "drive", "turn"):
             last_yield = time.monotonic()
+            best, since = math.inf, time.monotonic()
             while True:
                 self._check()
                 if self._runstopped():
                     self._stop_base()
                     yield from self._wait_runstop()
+                    since = time.monotonic()
                 base = self._base_in_odom()
                 d = goal[:2, 3] - base[:2, 3]
                 dist = float(np.hypot(*d))
@@ -576,6 +581,15 @@ class FetchRobot:
                     # Proportional, so that it settles without overshooting its tolerance.
                     v = 0.0 if phase == "aim" else (-1 if back else 1) * min(
                         self.fc.base_max_speed, 1.5 * dist + 0.2 * tol)
+                # What the phase reduces: the distance, or the heading error (0.3 m per rad).
+                off = dist if phase == "drive" else 0.3 * abs(error)
+                if off < best - tol:
+                    best, since = off, time.monotonic()
+                elif time.monotonic() - since > DRIVE_STALL:
+                    self._stop_base()
+                    raise RobotFault(f"the base made no progress for {DRIVE_STALL:g} s in its "
+                                     f"{phase} ({100 * dist:.1f} cm from its goal): blocked, or "
+                                     f"{self.fc.cmd_vel_topic} does not reach it")
                 w = float(np.clip(1.5 * error, -self.fc.base_max_turn, self.fc.base_max_turn))
                 self._cmd_vel({"linear": {"x": v, "y": 0.0, "z": 0.0},
                                "angular": {"x": 0.0, "y": 0.0, "z": w}})

@@ -70,6 +70,8 @@ FAULTS = {
     "can-silent": "the valve stops answering after its first vacuum command",
     "nan-joints": "/joint_states carries NaN positions once the first arm goal has ended",
     "runstop": "the run-stop is pressed mid-way through the first arm motion, released 2 s later",
+    "base-stuck": "the base's wheels are blocked (cmd_vel moves nothing) once the first arm goal "
+                  "has ended",
 }
 ARM_CONTROLLER = "arm_with_torso_controller/follow_joint_trajectory"
 HEAD_ACTION = "head_controller/point_head"
@@ -174,6 +176,7 @@ class FetchSim:
         self._arm_goal: _ArmGoal | None = None
         self._arm_goals = 0
         self._first_goal_ended = False
+        self._base_stuck = False
         self._cmd_vel = (np.zeros(2), -math.inf)
         self._sealed = False
         self._sealed_logged = False
@@ -244,6 +247,9 @@ class FetchSim:
             with self._lock:
                 self._tick(dt)
             self._publish()
+            # Behind the clock this loop never sleeps: without a pause the lock passes straight
+            # back to it and the bridge's callbacks (cmd_vel, goals) starve.
+            time.sleep(0)
 
     def _tick(self, dt: float) -> None:
         self._clock.sim += dt
@@ -329,6 +335,11 @@ class FetchSim:
     def _move_base(self, dt: float) -> None:
         (v, w), stamp = self._cmd_vel
         if time.perf_counter() - stamp > CMD_VEL_TIMEOUT or self.runstopped:
+            return
+        if "base-stuck" in self.faults and self._first_goal_ended:
+            if not self._base_stuck:
+                self._base_stuck = True
+                self.log("peer: fault base-stuck: the wheels are blocked")
             return
         x, y, yaw = self.base
         self.base = np.array([x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt,
@@ -476,9 +487,10 @@ class FetchSim:
             w = float(msg["angular"]["z"])
         except (KeyError, TypeError, ValueError):
             return  # a malformed Twist moves nothing, as the base driver drops it
-        with self._lock:
-            self._cmd_vel = (np.clip([v, w], [-MAX_LINEAR, -MAX_ANGULAR],
-                                     [MAX_LINEAR, MAX_ANGULAR]), time.perf_counter())
+        # One assignment of a new tuple: the physics thread reads the pair whole, no lock
+        # needed (the lock is the physics step's, and a Twist must not wait for it).
+        self._cmd_vel = (np.clip([v, w], [-MAX_LINEAR, -MAX_ANGULAR],
+                                 [MAX_LINEAR, MAX_ANGULAR]), time.perf_counter())
 
     # --- ROS: publishing -----------------------------------------------------------------
 
