@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from staxbt.config import Config
+from staxbt.perception.pixels import median
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, segments, stable_order
 from staxbt.render.renderer import SHELF_LABEL, shelf_background
@@ -110,7 +111,7 @@ def _scale_error(depth: np.ndarray, background: np.ndarray, shelf: np.ndarray) -
     seen = (shelf & np.isfinite(depth)).ravel()[::7]  # a sample is plenty for a median
     if seen.sum() < 100:
         return 1.0
-    return float(np.median(depth.ravel()[::7][seen] / background.ravel()[::7][seen]))
+    return median(depth.ravel()[::7][seen] / background.ravel()[::7][seen])
 
 
 @dataclass
@@ -186,7 +187,7 @@ def _top_height(r: np.ndarray, d: np.ndarray, lower: np.ndarray, sigma: np.ndarr
     on_top = fits[best] & (top[best] > lower + tol)
     if on_top.sum() < 3:
         return None
-    return float(np.median(z_all[on_top]))
+    return median(z_all[on_top])
 
 
 def _lower_medians(seg: np.ndarray, depth: np.ndarray) -> np.ndarray:

@@ -29,6 +29,16 @@ def planes_of(values: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(values.reshape(-1, values.shape[-1]).T, dtype=np.float64)
 
 
+def median(values: np.ndarray) -> float:
+    """``np.median`` of finite values, to the bit, without its overhead (most of its time on
+    the few hundred values of one segment's face or column)."""
+    v = np.sort(values, axis=None)
+    n = len(v)
+    if not n:
+        return float("nan")
+    return float((v[(n - 1) // 2] + v[n // 2]) / 2)
+
+
 def channel_norm(x: np.ndarray) -> np.ndarray:
     """``np.linalg.norm(x, axis=-1)`` of three channels, to the bit, summed channel by channel:
     an order of magnitude faster on images than a reduction over a short last axis."""

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.ndimage import find_objects
 
 from staxbt.config import SensorConfig
+from staxbt.perception.pixels import median
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
 from staxbt.render.sensor import axial_sigma, depth_metres
@@ -79,7 +80,7 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     points = obs.camera.unproject(np.where(valid, z, 0.0))
     usable = valid & ~_faces_away(points, valid, segmentation, view)
     source = np.flatnonzero(usable.ravel())
-    depth, src = _splat(points.reshape(-1, 3)[source], view)
+    depth, src = _splat(_gather(points, source), view)
     hit = src >= 0
     src = np.where(hit, source[np.maximum(src, 0)], -1)
     src = _fill_from_source(depth, src, usable, points, obs.camera, view)
@@ -87,7 +88,7 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     shape = (view.height, view.width)
     depth_out = np.full(view.height * view.width, np.nan)
     picked = src[have]
-    chosen = np.take(points.reshape(-1, 3), picked, axis=0)
+    chosen = _gather(points, picked)
     _, _, d = view.project(chosen)
     # On a top face the view's ray is what must meet the face's height: the chosen point is
     # up to half a pixel off it, which on a face seen at a grazing angle is centimetres of
@@ -108,6 +109,13 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     depth_out = depth_out.reshape(shape)
     labels = _spread_labels(labels.reshape(shape), depth_out, have.reshape(shape))
     return Observation(rgb.reshape(*shape, 3), depth_out.astype(np.float32), labels, view)
+
+
+def _gather(points: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """The (N, 3) points at flat pixel ``index`` of (H, W, 3) ``points``, over three
+    contiguous planes (as :meth:`Camera.unproject` gives them): projecting reads them channel
+    by channel."""
+    return np.stack([points[..., k].ravel()[index] for k in range(3)]).T
 
 
 def seen_backs(obs: Observation, segmentation: np.ndarray,
@@ -152,9 +160,9 @@ def _top_face(height: np.ndarray, flat: np.ndarray,
     zs = height[flat]
     if len(zs) < _TOP_PIXELS:
         return None, 0.0
-    s = float(np.median(sigma[flat]))
+    s = median(sigma[flat])
     # A stray or two may stick out above the face.
-    top = float(np.median(zs[zs > np.sort(zs)[-min(5, len(zs))] - 6 * s - 1e-3]))
+    top = median(zs[zs > np.sort(zs)[-min(5, len(zs))] - 6 * s - 1e-3])
     face = flat & (np.abs(height - top) < 3 * s + 1e-3)
     if face.sum() < _TOP_PIXELS:
         return None, 0.0
@@ -165,12 +173,8 @@ def _back_beyond(points: np.ndarray, z: np.ndarray, measured: np.ndarray, face: 
                  own: np.ndarray, sigma: np.ndarray, rays: tuple[np.ndarray, ...],
                  position: np.ndarray, low: float) -> float | None:
     """The bound on the back from the rays just beyond the top ``face``'s far edge."""
-    h, w = face.shape
-    first_face, first = np.full(w, h), np.full(w, h)
-    rows, cols = np.nonzero(face)
-    np.minimum.at(first_face, cols, rows)
-    rows, cols = np.nonzero(own)
-    np.minimum.at(first, cols, rows)
+    h, _ = face.shape
+    first_face, first = (np.where(m.any(axis=0), m.argmax(axis=0), h) for m in (face, own))
     # Where the segment's first row is the face's, its far edge is the top face's.
     cols = np.flatnonzero((first_face < h) & (first > 1) & (first_face - first <= 2))
     x_face = points[..., 0][face]
@@ -191,7 +195,7 @@ def _back_beyond(points: np.ndarray, z: np.ndarray, measured: np.ndarray, face: 
     # A box's far edge is straight (prisms stand square to the shelf): every column bounds
     # all of it, and the median leaves a stray column out. A cylinder's is round, so the
     # bound is a box's only; perception takes it for the segments it fits as cuboids.
-    return float(np.median(y_at)) if len(y_at) >= 3 else None
+    return median(y_at) if len(y_at) >= 3 else None
 
 
 def _horizontal(points: np.ndarray, step: int = 2) -> np.ndarray:
@@ -202,7 +206,7 @@ def _horizontal(points: np.ndarray, step: int = 2) -> np.ndarray:
     dx, dy, dz = (points[2 * step:, :, k] - points[:-2 * step, :, k] for k in range(3))
     flat = np.zeros(points.shape[:2], bool)
     with np.errstate(invalid="ignore"):
-        flat[step:-step] = np.abs(dz) < 0.5 * np.hypot(dx, dy)
+        flat[step:-step] = 4.0 * dz * dz < dx * dx + dy * dy  # |dz| < hypot(dx, dy) / 2
     return flat
 
 
@@ -215,16 +219,19 @@ def _faces_away(points: np.ndarray, valid: np.ndarray, segmentation: np.ndarray,
     front of what stands on it."""
     labels = np.where(valid, segmentation, 0).ravel()
     z = points[..., 2].ravel()
-    # Per label, highest first: one sort of a combined key (heights are within +-50 m).
-    order = np.argsort(labels * 100.0 - np.where(np.isfinite(z), z, -50.0))
-    sorted_labels = labels[order]
-    starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
-    counts = np.diff(np.r_[starts, len(order)])
-    # The top: the 5th highest point of a segment (a noisy point or two may stick out).
-    pick = np.minimum(starts + 4, starts + counts - 1)
     top = np.full(int(labels.max()) + 1, np.inf)
-    top[sorted_labels[starts]] = z[order[pick]]
-    top[0] = np.inf
+    # Per label, highest first: one sort of a combined key (heights are within +-50 m), of
+    # the objects' points only (the shelf's, label 0, have no top here).
+    at = np.flatnonzero(labels)
+    if len(at):
+        zs = z[at]
+        order = np.argsort(labels[at] * 100.0 - np.where(np.isfinite(zs), zs, -50.0))
+        sorted_labels = labels[at][order]
+        starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
+        counts = np.diff(np.r_[starts, len(order)])
+        # The top: the 5th highest point of a segment (a noisy point or two may stick out).
+        pick = np.minimum(starts + 4, starts + counts - 1)
+        top[sorted_labels[starts]] = zs[order[pick]]
     # The face, not the front edge below it: a point behind the segment's front.
     y = points[..., 1].ravel()
     front = np.full(len(top), -np.inf)
@@ -325,17 +332,17 @@ def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
     nearest = np.full(size, np.inf)
     np.minimum.at(nearest, pixel, d)
     keep = np.flatnonzero(d <= nearest[pixel] + EDGE_STEP)
-    off = (u[keep] - col[keep] - 0.5) ** 2 + (v[keep] - row[keep] - 0.5) ** 2
+    fu, fv = u[keep] - col[keep] - 0.5, v[keep] - row[keep] - 0.5
+    off = fu * fu + fv * fv
+    at = pixel[keep]
     least = np.full(size, np.inf)
-    np.minimum.at(least, pixel[keep], off)
-    best = keep[off == least[pixel[keep]]]
+    np.minimum.at(least, at, off)
+    best = keep[off == least[at]]
     chosen = np.full(size, len(d))
     np.minimum.at(chosen, pixel[best], best)  # a tie goes to the first point
-    landed = chosen < len(d)
-    depth = np.full(size, np.nan)
-    src = np.full(size, -1)
-    depth[landed] = d[chosen[landed]]
-    src[landed] = inside[chosen[landed]]
+    # Index len(d), where no point landed, reads the appended "none".
+    depth = np.append(d, np.nan)[chosen]
+    src = np.append(inside, -1)[chosen]
     return depth, src
 
 
@@ -361,7 +368,7 @@ def _fill_from_source(depth: np.ndarray, src: np.ndarray, usable: np.ndarray, po
     cand = np.where(ok, np.floor(v).astype(np.int64).clip(0, camera.height - 1) * camera.width
                     + np.floor(u).astype(np.int64).clip(0, camera.width - 1), 0)
     ok &= usable.ravel()[cand]
-    pu, pv, _ = view.project(points.reshape(-1, 3)[cand])
+    pu, pv, _ = view.project(_gather(points, cand))
     ok &= (np.abs(pu - (cols + 0.5)) <= 1.0) & (np.abs(pv - (rows + 0.5)) <= 1.0)
     out = src.copy()
     out[todo[ok]] = cand[ok]
@@ -387,36 +394,27 @@ def _spread_labels(labels: np.ndarray, depth: np.ndarray, drawn: np.ndarray) -> 
     restoration to draw from that segment's surfaces, and perception's certain (inner)
     extents rest on measured pixels only."""
     h, w = labels.shape
-    out = labels.ravel().copy()
-    known = drawn.ravel().copy()  # a pixel some point was drawn into keeps that point's label
-    near = np.where(np.isnan(depth), np.inf, depth).ravel()
-    todo = np.flatnonzero(~known)  # the holes only: a few of the view's pixels
+    # Padded by one pixel that no neighbour search takes (its depth reads inf), so that a
+    # pixel's 4-neighbours are fixed offsets with no bounds to check.
+    out = np.pad(labels, 1).ravel()
+    near = np.pad(np.where(drawn & np.isfinite(depth), depth, np.inf), 1,
+                  constant_values=np.inf).ravel()
+    holes = np.flatnonzero(~drawn.ravel())  # a few of the view's pixels
+    todo = (holes // w + 1) * (w + 2) + holes % w + 1
+    offsets = [dr * (w + 2) + dc for dr, dc in _FOUR]
     for _ in range(_ROUNDS):
         if not len(todo):
             break
-        best, pick = _nearest_neighbour(todo, h, w, np.where(known, near, np.inf), out)
+        best = np.full(len(todo), np.inf)
+        pick = out[todo]
+        for off in offsets:
+            nd = near[todo + off]
+            better = nd < best
+            best = np.where(better, nd, best)
+            pick = np.where(better, out[todo + off], pick)
         got = np.isfinite(best)
         # Assigned after the round, so a round spreads one pixel outwards.
         out[todo] = pick
         near[todo[got]] = best[got]
-        known[todo[got]] = True
         todo = todo[~got]
-    return out.reshape(h, w)
-
-
-def _nearest_neighbour(todo: np.ndarray, h: int, w: int, near: np.ndarray,
-                       labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For flat pixels ``todo``: the least ``near`` of their 4-neighbours (inf: none finite)
-    and that neighbour's label (their own where none)."""
-    r, c = np.divmod(todo, w)
-    best = np.full(len(todo), np.inf)
-    pick = labels[todo].copy()
-    for dr, dc in _FOUR:
-        rr, cc = r + dr, c + dc
-        ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-        nb = np.where(ok, rr * w + cc, 0)
-        nd = np.where(ok, near[nb], np.inf)
-        better = nd < best
-        best = np.where(better, nd, best)
-        pick = np.where(better, labels[nb], pick)
-    return best, pick
+    return out.reshape(h + 2, w + 2)[1:-1, 1:-1].copy()

@@ -29,7 +29,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from staxbt.config import Config
-from staxbt.perception.pixels import channel_norm, label_means, planes_of
+from staxbt.perception.pixels import channel_norm, label_means, median, planes_of
 from staxbt.render.camera import Camera
 from staxbt.render.observation import segments, stable_order
 from staxbt.render.sensor import axial_sigma, depth_metres
@@ -210,7 +210,7 @@ def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
     """
     k = np.floor((z - z.min()) / STACK_BIN).astype(np.int64)
     counts = np.bincount(k)
-    typical = max(float(np.median(counts[counts > 0])), 2.0)
+    typical = max(median(counts[counts > 0]), 2.0)
     for b in np.flatnonzero(counts >= 3 * typical):
         below, above = k < b, k > b + 1
         if below.sum() < STACK_LAYER or above.sum() < STACK_LAYER:

@@ -111,11 +111,14 @@ class Camera:
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Shelf-frame points (..., 3) to continuous pixel coordinates (u, v) and depth."""
-        local = (np.asarray(points, dtype=float) - self.position) @ self.matrix
-        depth = local[..., 2]
+        points = np.asarray(points, dtype=float)
+        # Channel by channel with the matrix's entries as scalars: a (N, 3) @ (3, 3) product
+        # runs several times slower than these nine scaled sums on a frame's points.
+        offsets = [points[..., k] - self.position[k] for k in range(3)]
+        x, y, depth = (_scaled_sum(offsets, self.matrix[:, j]) for j in range(3))
         with np.errstate(divide="ignore", invalid="ignore"):
-            u = self.cx + self.fx * local[..., 0] / depth
-            v = self.cy + self.fy * local[..., 1] / depth
+            u = self.cx + self.fx * x / depth
+            v = self.cy + self.fy * y / depth
         return u, v, depth
 
     def directions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -165,9 +168,21 @@ class Camera:
     def unproject(self, depth: np.ndarray) -> np.ndarray:
         """Depth image (H, W) to shelf-frame points (H, W, 3)."""
         dx, dy, dz = self.directions()
+        # (H, W, 3) over three contiguous planes: perception reads the points channel by
+        # channel, which on interleaved points is strided and many times slower.
         return np.stack(np.broadcast_arrays(self.position[0] + dx * depth,
                                             self.position[1] + dy * depth,
-                                            self.position[2] + dz * depth), axis=-1)
+                                            self.position[2] + dz * depth)).transpose(1, 2, 0)
+
+
+def _scaled_sum(parts: list[np.ndarray], weights: np.ndarray) -> np.ndarray:
+    """sum(w * p), skipping the zero weights (the level camera's matrix is mostly zeros)."""
+    out = None
+    for part, weight in zip(parts, weights, strict=True):
+        if weight != 0.0:
+            term = part * weight
+            out = term if out is None else out + term
+    return np.zeros_like(parts[0]) if out is None else out
 
 
 def opening_problem(camera: Camera, shelf: ShelfConfig) -> str | None:
