@@ -56,15 +56,24 @@ from staxbt.cli import (
     register_bad_input,
     run_cli,
 )
-from staxbt.config import CAMERA_POSES, LIMITS, SEGMENTATIONS, SENSOR_MODELS, Config
+from staxbt.config import (
+    CAMERA_POSES,
+    LIMITS,
+    OCCUPANCIES,
+    SEGMENTATIONS,
+    SENSOR_MODELS,
+    Config,
+)
 from staxbt.episode import BENCH_ROBOTS, EpisodeResult, run_trial
+from staxbt.perception.laxray import LearnedModelError
+from staxbt.perception.laxray import load as load_learned
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
 from staxbt.robots.base import PHYSICAL_OUTCOMES
 from staxbt.world.generate import floor_cover, generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scenes
 
-register_bad_input(PolicyError)
+register_bad_input(PolicyError, LearnedModelError)
 
 # The physical outcomes of a step a robot made, one column each.
 PHYSICAL = list(PHYSICAL_OUTCOMES)
@@ -92,6 +101,10 @@ PRESETS = {
                                      for p in ("dar", "dar-destacked", "darss-no-destack",
                                                "darss-no-stack", "darss")),
                 "objects": "6,10,16,20", "trials": 100},
+    # LAX-RAY (staxbt.perception.laxray) against the exact occupancy, on exact and noisy frames.
+    "learned": {"policies": ",".join(f"darss@{s}{o}" for s in SENSOR_MODELS
+                                     for o in ("", "+learned")),
+                "objects": "10,16", "trials": 100},
     "perception": {"policies": ",".join(f"darss@{s}{seg}{pose}" for s in ("ideal", "carmine")
                                         for pose in ("", "+head") for seg in ("", "+rgbd")),
                    "objects": "6,10,16", "trials": 100},
@@ -169,31 +182,36 @@ def _condition(config: Config, key: str, value: float, label: str) -> Config:
 
 
 def with_sensor(policy: str, config: Config) -> tuple[str, Config]:
-    """``darss@carmine+rgbd+head`` -> ("darss", the config with that sensor model, RGB-D
-    segmentation and the head camera's pose); see :func:`frame_options`."""
+    """``darss@carmine+rgbd+head+learned`` -> ("darss", the config with that sensor model,
+    RGB-D segmentation, the head camera's pose and the learned occupancy); see
+    :func:`frame_options`."""
     spec, _, frame = policy.partition("@")
     if not frame:
         return spec, config
-    sensor, segmentation, pose = frame_options(frame)
+    sensor, segmentation, pose, occupancy = frame_options(frame)
     return spec, replace(config, sensor=replace(config.sensor, model=sensor, **CAMERA_POSES[pose]),
-                         perception=replace(config.perception, segmentation=segmentation))
+                         perception=replace(config.perception, segmentation=segmentation,
+                                            occupancy=occupancy))
 
 
-def frame_options(text: str) -> tuple[str, str, str]:
-    """``SENSOR[+rgbd][+POSE]`` -> (sensor model, segmentation, camera pose), or CliError."""
+def frame_options(text: str) -> tuple[str, str, str, str]:
+    """``SENSOR[+rgbd][+POSE][+learned]`` -> (sensor model, segmentation, camera pose,
+    occupancy), or CliError."""
     sensor, *extras = text.split("+")
     if sensor not in SENSOR_MODELS:
         raise CliError(f"unknown sensor model {sensor!r} (known: {', '.join(SENSOR_MODELS)})")
-    segmentation, pose = "simulator", "level"
+    segmentation, pose, occupancy = "simulator", "level", "exact"
     for extra in extras:
         if extra in SEGMENTATIONS:
             segmentation = extra
         elif extra in CAMERA_POSES:
             pose = extra
+        elif extra in OCCUPANCIES:
+            occupancy = extra
         else:
             raise CliError(f"unknown frame option {extra!r} after {sensor!r} (known: "
-                           f"{', '.join((*SEGMENTATIONS, *CAMERA_POSES))})")
-    return sensor, segmentation, pose
+                           f"{', '.join((*SEGMENTATIONS, *CAMERA_POSES, *OCCUPANCIES))})")
+    return sensor, segmentation, pose, occupancy
 
 
 def _run(job: Job) -> dict:
@@ -505,11 +523,11 @@ def _policy_name(text: str, config: Config) -> str:
     spec, at, frame = head.partition("@")
     if at:
         try:
-            sensor, segmentation, pose = frame_options(frame)
+            sensor, segmentation, pose, occupancy = frame_options(frame)
         except CliError as exc:
             raise CliError(f"--policies: {text!r}: {exc}") from None
-        frame = sensor + "".join(f"+{x}" for x in (segmentation, pose)
-                                 if x not in ("simulator", "level"))
+        frame = sensor + "".join(f"+{x}" for x in (segmentation, pose, occupancy)
+                                 if x not in ("simulator", "level", "exact"))
     return str(parse_spec(spec)) + (f"@{frame}" if at else "") + \
         (f"#{conditions}" if hashed else "")
 
@@ -567,6 +585,9 @@ def _main(args: argparse.Namespace) -> int:
     if not policies_text:
         raise CliError("give --preset, or --policies (and --objects or --scenes)")
     policies = [_policy_name(p, config) for p in split_policies(policies_text)]
+    if any(with_sensor(p.partition("#")[0], config)[1].perception.occupancy == "learned"
+           for p in policies) or config.perception.occupancy == "learned":
+        load_learned(config.perception.learned_model or None)  # its error before any worker
     trials = args.trials if args.trials is not None else preset.get("trials", 100)
     if trials > LIMITS.trials or args.workers > LIMITS.workers:
         raise CliError(f"--trials must be at most {LIMITS.trials} and --workers at most "

@@ -40,6 +40,9 @@ RENDERERS = ("project", "sapien")
 SENSOR_MODELS = ("ideal", "carmine", "l515")
 # Who segments a frame into objects (staxbt.perception.segmentation).
 SEGMENTATIONS = ("simulator", "rgbd")
+# What gives the occupancy distribution P_t: the exact geometry or the trained LAX-RAY network
+# (staxbt.perception.laxray).
+OCCUPANCIES = ("exact", "learned")
 TORSO_RANGE = (0.0, 0.38615)  # m: torso_lift_joint's limits in assets/fetch/fetch_arm.urdf
 # Named poses of the sensing camera ([sensor] fields). "head": the Fetch's head camera about
 # 1.1 m above the ground with the shelf floor at SimConfig.shelf_elevation (0.55 m), 0.9 m in
@@ -220,6 +223,11 @@ class PerceptionConfig:
     # Who segments the frame: "simulator" (its instance labels; simulation only) or "rgbd"
     # (staxbt.perception.segmentation, from depth and colour: what a real camera allows).
     segmentation: str = "simulator"
+    # The occupancy distribution P_t: "exact" (the geometry, staxbt.perception.occupancy) or
+    # "learned" (LAX-RAY, staxbt.perception.laxray; needs torch), from ``learned_model``
+    # ("": the shipped assets/laxray.pt).
+    occupancy: str = "exact"
+    learned_model: str = ""
 
 
 @dataclass(frozen=True)
@@ -714,6 +722,9 @@ def _validate_sensor(config: Config, fail: Fail) -> None:
     if config.perception.history not in ("robust", "paper"):
         fail("[perception] history", f"must be 'robust' or 'paper', got "
              f"{config.perception.history!r}")
+    if config.perception.occupancy not in OCCUPANCIES:
+        fail("[perception] occupancy", f"must be one of {', '.join(OCCUPANCIES)}, got "
+             f"{config.perception.occupancy!r}")
     if config.perception.segmentation not in SEGMENTATIONS:
         fail("[perception] segmentation", f"must be one of {', '.join(SEGMENTATIONS)}, got "
              f"{config.perception.segmentation!r}")

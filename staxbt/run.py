@@ -37,13 +37,14 @@ from staxbt.cli import (
     run_cli,
 )
 from staxbt.config import LIMITS, RENDERERS, Config
+from staxbt.perception.laxray import LearnedModelError
 from staxbt.policies.base import PolicyError, parse_spec
 from staxbt.render.renderer import visibility_for
 from staxbt.robots import ROBOTS, RobotUnavailableError, make_robot
 from staxbt.world.generate import generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scene
 
-register_bad_input(TreeLoadError, PolicyError, RobotUnavailableError)
+register_bad_input(TreeLoadError, PolicyError, RobotUnavailableError, LearnedModelError)
 DEFAULT_ROBOT = "sim"
 EXIT_FAILED = 1
 

@@ -118,10 +118,10 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
         objects = tuple(replace(o, id=names[o.label]) for o in objects)
         frame = replace(frame, labels=names)
     model = occupancy_model(config, frame.camera)
-    # The target's own pixels keep their depth: they are what the poses must explain.
-    depth = np.where(mask, frame.depth, nearest_around(frame.depth)) if rectified \
-        else frame.depth
+    depth = occupancy_depth(frame, mask, rectified)
     occupancy = model.compute(depth, [o.inner for o in objects], mask)
+    if config.perception.occupancy == "learned":
+        occupancy = _learned(occupancy, model, depth, mask, config)
     ratio = config.target.aspect_ratio
     pixels_alone = frame.target_pixels_alone
     if pixels_alone is None and mask.any():
@@ -140,6 +140,29 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                   blocked=_once((*(previous.blocked if previous else ()),
                                  *([blocked] if blocked else []))),
                   moves=(*(previous.moves if previous else ()), done) if done else ())
+
+
+def occupancy_depth(frame: Observation, mask: np.ndarray, rectified: bool) -> np.ndarray:
+    """The depth image the occupancy distribution reads (exact or learned)."""
+    # On a rectified frame, each pixel as near as its neighbourhood (nearest_around); the
+    # target's own pixels keep their depth: they are what the poses must explain.
+    return np.where(mask, frame.depth, nearest_around(frame.depth)) if rectified \
+        else frame.depth
+
+
+def _learned(occupancy: dict[float, Occupancy], model, depth: np.ndarray, mask: np.ndarray,
+             config: Config) -> dict[float, Occupancy]:
+    """The exact occupancy with LAX-RAY's P_t in place of its own, in the exact one's units
+    (a pose's mean silhouette pixels) so that both read alike wherever they meet."""
+    from staxbt.perception.laxray import LearnedModelError, load  # torch: only if learned
+
+    net = load(config.perception.learned_model or None)
+    if set(net.ratios) != set(occupancy):
+        raise LearnedModelError(f"{net.path}: trained for aspect ratios {list(net.ratios)}, the "
+                                f"config has {list(occupancy)}")
+    learned = net.p1d(depth, mask)
+    return {r: replace(occ, p1d=learned[r] * model.mean_silhouette(r))
+            for r, occ in occupancy.items()}
 
 
 def _once(actions: tuple[Action, ...]) -> tuple[Action, ...]:

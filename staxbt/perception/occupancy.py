@@ -148,6 +148,7 @@ class OccupancyModel:
         self._pose_start = np.searchsorted(e.pose, np.arange(len(self._gx) + 1))
         self._by_col = np.argsort(e.col, kind="stable")
         self._col_start = np.searchsorted(e.col[self._by_col], np.arange(camera.width + 1))
+        self._mean_silhouette: dict[float, float] = {}
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -372,6 +373,12 @@ class OccupancyModel:
         diff = np.bincount(starts, minlength=(h + 1) * w) - np.bincount(
             ends, minlength=(h + 1) * w)
         return np.cumsum(diff.reshape(h + 1, w), axis=0)[:h] / count
+
+    def mean_silhouette(self, ratio: float) -> float:
+        """A pose's mean silhouette pixels over the whole grid: the scale of P_t."""
+        if ratio not in self._mean_silhouette:
+            self._mean_silhouette[ratio] = float(self.silhouette_pixels(ratio).mean())
+        return self._mean_silhouette[ratio]
 
     def silhouette_pixels(self, ratio: float) -> np.ndarray:
         """Pixel count of each pose's silhouette (flattened pose grid)."""
