@@ -38,11 +38,10 @@ import argparse
 import csv
 import hashlib
 import json
-import multiprocessing
 import os
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -65,6 +64,7 @@ from staxbt.config import (
     Config,
 )
 from staxbt.episode import BENCH_ROBOTS, EpisodeResult, run_trial
+from staxbt.executors import EXECUTORS, RETRIES, ExecutorError, Failed, run_tasks
 from staxbt.perception.laxray import LearnedModelError
 from staxbt.perception.laxray import load as load_learned
 from staxbt.policies.base import PolicyError, parse_spec
@@ -73,7 +73,7 @@ from staxbt.robots.base import PHYSICAL_OUTCOMES
 from staxbt.world.generate import floor_cover, generate_scene, scene_seed
 from staxbt.world.scene import Scene, load_scenes
 
-register_bad_input(PolicyError, LearnedModelError)
+register_bad_input(PolicyError, LearnedModelError, ExecutorError)
 
 # The physical outcomes of a step a robot made, one column each.
 PHYSICAL = list(PHYSICAL_OUTCOMES)
@@ -310,8 +310,11 @@ def _progress(total: int, done: int):
 
 
 def run_jobs(jobs: list[Job], out: Path, config: Config, seed: int,
-             scenes: dict[int, list[Scene]] | None, workers: int, robot: str = "foss") -> None:
-    """Run the jobs not yet in trials.csv, appending each row as it finishes."""
+             scenes: dict[int, list[Scene]] | None, workers: int, robot: str = "foss",
+             executor: str = "local", address: str | None = None,
+             retries: int = RETRIES) -> None:
+    """Run the jobs not yet in trials.csv, appending each row as it finishes (on
+    :mod:`staxbt.executors`' ``executor``; a trial lost for good is a failed row)."""
     path = out / "trials.csv"
     _drop_torn_line(path)
     done = {(r["policy"], int(r["n_objects"]), int(r["scene_index"])) for r in read_rows(path)}
@@ -322,7 +325,14 @@ def run_jobs(jobs: list[Job], out: Path, config: Config, seed: int,
         writer = csv.DictWriter(handle, COLUMNS)
         if new_file:
             writer.writeheader()
-        for row in _results(todo, config, seed, scenes, workers, robot):
+        # By the module's name: run as python -m staxbt.bench, these would be __main__'s, which
+        # a Ray worker receives by value, each function with its own copy of _WORKER.
+        from staxbt import bench
+
+        for row in run_tasks(bench._run, todo, workers, bench._init_worker,
+                             (config, seed, scenes, robot), executor, address, retries):
+            if isinstance(row, Failed):
+                row = _lost_row(row.item, row.reason, robot)
             writer.writerow(row)
             handle.flush()
             os.fsync(handle.fileno())
@@ -332,15 +342,14 @@ def run_jobs(jobs: list[Job], out: Path, config: Config, seed: int,
         bar.close()
 
 
-def _results(todo: list[Job], config: Config, seed: int, scenes, workers: int,
-             robot: str = "foss") -> Iterable[dict]:
-    if workers <= 1:
-        _init_worker(config, seed, scenes, robot)
-        yield from map(_run, todo)
-        return
-    context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
-    with context.Pool(workers, _init_worker, (config, seed, scenes, robot)) as pool:
-        yield from pool.imap_unordered(_run, todo, chunksize=1)
+def _lost_row(job: Job, reason: str, robot: str) -> dict:
+    """The row of a trial whose task was lost for good: a failure that says why."""
+    return {**dict.fromkeys(COLUMNS, ""), "policy": job.policy, "n_objects": job.n_objects,
+            "scene_index": job.index, "success": 0, "steps": 0, "mean_decision_s": "0",
+            "failure_reason": f"lost: {reason}", "final_visibility": "0", "refused_attempts": 0,
+            "max_decision_s": "0", "wall_s": "0", "floor_cover": "0",
+            **dict.fromkeys(("attempted_actions", "kinematic_failures", "blocked", *PHYSICAL),
+                            0), "robot": robot}
 
 
 # --- the table and the plot -------------------------------------------------------------------
@@ -569,6 +578,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--robot", choices=BENCH_ROBOTS, default="foss",
                         help="foss: the first-order simulator (the paper's tables); sim: the "
                              "SAPIEN physics with the Fetch arm (slower: seconds per step)")
+    parser.add_argument("--executor", choices=EXECUTORS, default="local",
+                        help="local: a process pool of --workers; ray: one Ray task per trial "
+                             "(pip install -e '.[cluster]')")
+    parser.add_argument("--address", help="ray: an existing cluster's address (default: a "
+                        "local Ray instance of --workers CPUs)")
+    parser.add_argument("--retries", type=int, default=RETRIES,
+                        help=f"ray: runs again of a trial whose worker died (default {RETRIES})")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     return parser
 
@@ -610,7 +626,12 @@ def _main(args: argparse.Namespace) -> int:
     _check_manifest(args.out, _manifest(args, config))
     jobs = _jobs(policies, objects, trials, scenes)
     start = time.perf_counter()
-    run_jobs(jobs, args.out, config, args.seed, scenes, args.workers, args.robot)
+    if args.retries < 0:
+        raise CliError(f"--retries must be at least 0, got {args.retries}")
+    if args.address and args.executor != "ray":
+        raise CliError("--address is for --executor ray")
+    run_jobs(jobs, args.out, config, args.seed, scenes, args.workers, args.robot,
+             args.executor, args.address, args.retries)
     elapsed = time.perf_counter() - start
     summary = summarise(read_rows(args.out / "trials.csv"), policies, objects)
     table = table_markdown(summary, policies, objects)

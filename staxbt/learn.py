@@ -37,7 +37,6 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +45,7 @@ from staxbt.actions.generate import generate_actions
 from staxbt.actions.planning import scene_from_state
 from staxbt.cli import CliError, add_config_argument, load_config, register_bad_input, run_cli
 from staxbt.config import SENSOR_MODELS, Config
+from staxbt.executors import EXECUTORS, ExecutorError, Failed, run_tasks
 from staxbt.perception.belief import Belief, occupancy_depth, perceive
 from staxbt.perception.laxray import (
     DEFAULT_MODEL,
@@ -66,7 +66,7 @@ from staxbt.world.first_order import apply_action
 from staxbt.world.generate import generate_scene
 from staxbt.world.state import ShelfState
 
-register_bad_input(LearnedModelError)
+register_bad_input(LearnedModelError, ExecutorError)
 
 SHARD = 200  # frames per shard file
 POOL = 4  # the 2-D label's blocks: POOL x POOL pixels
@@ -197,8 +197,10 @@ def _write_shard(job: tuple[Path, int, int, int, Config]) -> int:
 
 
 def make_dataset(out: Path, count: int, sensor: str, seed: int, config: Config,
-                 workers: int = 1, progress: bool = True) -> int:
-    """Write the missing shards of a dataset; returns the frames written now."""
+                 workers: int = 1, progress: bool = True, executor: str = "local",
+                 address: str | None = None) -> int:
+    """Write the missing shards of a dataset (one task each, on ``executor``); returns the
+    frames written now, or CliError naming the shards lost for good (made by a rerun)."""
     if count < 1:
         raise CliError(f"--count must be at least 1, got {count}")
     if sensor not in SENSOR_MODELS:
@@ -212,18 +214,19 @@ def make_dataset(out: Path, count: int, sensor: str, seed: int, config: Config,
     jobs = [(out, k, count, seed, config) for k in range(shards)
             if not _shard_path(out, k).exists()]
     bar = _bar(sum(min(SHARD, count - job[1] * SHARD) for job in jobs), "frame", progress)
-    written = 0
-    if workers > 1 and len(jobs) > 1:
-        with get_context("spawn").Pool(workers) as pool:
-            for n in pool.imap_unordered(_write_shard, jobs):
-                written += n
-                bar.update(n)
-    else:
-        for job in jobs:
-            n = _write_shard(job)
-            written += n
-            bar.update(n)
+    written, lost = 0, []
+    from staxbt import learn  # by the module's name, for a Ray worker to import (not __main__)
+
+    for n in run_tasks(learn._write_shard, jobs, workers, executor=executor, address=address):
+        if isinstance(n, Failed):
+            lost.append(f"shard {n.item[1]} ({n.reason})")
+            continue
+        written += n
+        bar.update(n)
     bar.close()
+    if lost:
+        raise CliError(f"{out}: {len(lost)} shard(s) lost, run the command again to make them: "
+                       + "; ".join(lost))
     return written
 
 
@@ -562,6 +565,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--out", type=Path, required=True)
     d.add_argument("--workers", type=int, default=1)
+    d.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="local: a process pool of --workers; ray: one Ray task per shard")
+    d.add_argument("--address", help="ray: an existing cluster's address")
     t = sub.add_parser("train", help="train the network on dataset folders")
     t.add_argument("--data", type=Path, nargs="+", required=True)
     t.add_argument("--out", type=Path, required=True)
@@ -591,7 +597,7 @@ def _main(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     if args.command == "dataset":
         n = make_dataset(args.out, args.count, args.sensor, args.seed, config, args.workers,
-                         not args.quiet)
+                         not args.quiet, args.executor, args.address)
         print(f"{args.out}: {n} frames written")
     elif args.command == "train":
         settings = TrainSettings(**{k: getattr(args, k) for k in
