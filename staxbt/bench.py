@@ -9,11 +9,14 @@
 
     python -m staxbt.bench --preset sensitivity --workers 2 --out runs/sensitivity
     python -m staxbt.bench --preset density --workers 2 --out runs/density
+    python -m staxbt.bench --preset learned --workers 2 --out runs/learned
+    python -m staxbt.bench --preset table1 --executor ray --address HEAD:6379 --out runs/t1
 
-A policy may name the frames it gets, ``POLICY@SENSOR[+rgbd][+head]``: the depth camera's
-model (``darss@carmine``: the ``[sensor] model`` of staxbt.render.sensor), RGB-D segmentation
-instead of the simulator's (``+rgbd``) and the camera pose (``+head``: the Fetch's head camera,
-``config.CAMERA_POSES``); without one the config's frames are used. Under a sensor model
+A policy may name the frames it gets, ``POLICY@SENSOR[+rgbd][+head][+learned]``: the depth
+camera's model (``darss@carmine``: the ``[sensor] model`` of staxbt.render.sensor), RGB-D
+segmentation instead of the simulator's (``+rgbd``), the camera pose (``+head``: the Fetch's
+head camera, ``config.CAMERA_POSES``) and the learned occupancy (``+learned``: LAX-RAY,
+staxbt.perception.laxray); without one the config's frames are used. Under a sensor model
 success is the robot's own verdict, from its estimated visibility; the table adds the success
 rate against the simulator's exact visibility and how often the two disagree, and with RGB-D
 segmentation the identity switches per episode.
@@ -567,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the paper's experiment: table1 (DARSS, baseline, oracle, "
                              "MCTSSS), table2 (the ablations), sensitivity (V and the target's "
                              "aspect ratio), density (table2 at three floor covers), noise, "
-                             "perception")
+                             "perception, learned (LAX-RAY against the exact occupancy)")
     parser.add_argument("--policies", help="comma-separated policy names, e.g. darss,baseline")
     parser.add_argument("--objects", help="comma-separated object counts, e.g. 6,8,10")
     parser.add_argument("--trials", type=int, help="episodes per policy and object count")
