@@ -587,7 +587,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--address", help="ray: an existing cluster's address (default: a "
                         "local Ray instance of --workers CPUs)")
     parser.add_argument("--retries", type=int, default=RETRIES,
-                        help=f"ray: runs again of a trial whose worker died (default {RETRIES})")
+                        help=f"ray: runs again of a trial that failed or whose worker died "
+                             f"(default {RETRIES})")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     return parser
 

@@ -3,9 +3,10 @@
 ``local`` (the default, no Ray needed) is a process pool of ``workers`` on this machine.
 ``ray`` makes each item one Ray task, on a local Ray instance of ``workers`` CPUs or, with
 ``address``, on an existing cluster (``ray start --head`` / ``ray start --address``); results
-come back as they finish. A task whose worker process dies (killed, a node lost) is retried
-``retries`` times; after that it comes back as :class:`Failed` with the reason, so that no
-item is ever silently missing. Ray is the optional extra ``pip install -e '.[cluster]'``.
+come back as they finish. A task that raises, or whose worker process dies (killed, a node
+lost), is run again, ``retries`` times; after that it comes back as :class:`Failed` with the
+reason, so that no item is ever silently missing. Ray is the optional extra
+``pip install -e '.[cluster]'``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 EXECUTORS = ("local", "ray")
-RETRIES = 2  # a Ray task whose worker died is run again this many times
+RETRIES = 2  # a Ray task that failed or was lost is run again this many times
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,7 @@ def _ray(fn: Callable[[Any], Any], items: list, workers: int, init, init_args: t
                                 f"{str(exc).splitlines()[0]}") from None
     try:
         setup = ray.put((init, init_args))
-        task = ray.remote(max_retries=retries, retry_exceptions=False)(_call)
+        task = ray.remote(max_retries=retries, retry_exceptions=True)(_call)
         pending = {task.remote(fn, setup, setup.hex(), item): item for item in items}
         yield from _as_finished(ray, pending)
     finally:

@@ -139,3 +139,15 @@ def test_a_dataset_made_on_ray_is_the_local_one(tmp_path) -> None:
             files[executor] = {k: data[k] for k in data.files}
     assert files["local"].keys() == files["ray"].keys()
     assert all((files["local"][k] == files["ray"][k]).all() for k in files["local"])
+
+
+def test_a_task_that_raises_is_retried_then_comes_back_failed_with_its_reason() -> None:
+    import math
+
+    from staxbt.executors import Failed, run_tasks
+
+    out = list(run_tasks(math.sqrt, [4.0, -1.0, 9.0], 2, executor="ray", retries=1))
+    failed = [r for r in out if isinstance(r, Failed)]
+    assert sorted(r for r in out if not isinstance(r, Failed)) == [2.0, 3.0]
+    assert len(failed) == 1 and failed[0].item == -1.0
+    assert failed[0].reason == "ValueError: math domain error", failed[0].reason
