@@ -328,12 +328,8 @@ def run_jobs(jobs: list[Job], out: Path, config: Config, seed: int,
         writer = csv.DictWriter(handle, COLUMNS)
         if new_file:
             writer.writeheader()
-        # By the module's name: run as python -m staxbt.bench, these would be __main__'s, which
-        # a Ray worker receives by value, each function with its own copy of _WORKER.
-        from staxbt import bench
-
-        for row in run_tasks(bench._run, todo, workers, bench._init_worker,
-                             (config, seed, scenes, robot), executor, address, retries):
+        for row in run_tasks(_run, todo, workers, _init_worker, (config, seed, scenes, robot),
+                             executor, address, retries):
             if isinstance(row, Failed):
                 row = _lost_row(row.item, row.reason, robot)
             writer.writerow(row)
@@ -608,6 +604,10 @@ def _main(args: argparse.Namespace) -> int:
     if any(with_sensor(p.partition("#")[0], config)[1].perception.occupancy == "learned"
            for p in policies) or config.perception.occupancy == "learned":
         load_learned(config.perception.learned_model or None)  # its error before any worker
+    if args.retries < 0:
+        raise CliError(f"--retries must be at least 0, got {args.retries}")
+    if args.address and args.executor != "ray":
+        raise CliError("--address is for --executor ray")
     trials = args.trials if args.trials is not None else preset.get("trials", 100)
     if trials > LIMITS.trials or args.workers > LIMITS.workers:
         raise CliError(f"--trials must be at most {LIMITS.trials} and --workers at most "
@@ -630,10 +630,6 @@ def _main(args: argparse.Namespace) -> int:
     _check_manifest(args.out, _manifest(args, config))
     jobs = _jobs(policies, objects, trials, scenes)
     start = time.perf_counter()
-    if args.retries < 0:
-        raise CliError(f"--retries must be at least 0, got {args.retries}")
-    if args.address and args.executor != "ray":
-        raise CliError("--address is for --executor ray")
     run_jobs(jobs, args.out, config, args.seed, scenes, args.workers, args.robot,
              args.executor, args.address, args.retries)
     elapsed = time.perf_counter() - start

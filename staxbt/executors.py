@@ -11,6 +11,7 @@ reason, so that no item is ever silently missing. Ray is the optional extra
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing
 import re
 import sys
@@ -85,6 +86,7 @@ def _ray(fn: Callable[[Any], Any], items: list, workers: int, init, init_args: t
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise ExecutorError(f"cannot reach the Ray cluster at {address}: "
                                 f"{str(exc).splitlines()[0]}") from None
+    fn, init = _importable(fn), _importable(init)
     try:
         setup = ray.put((init, init_args))
         task = ray.remote(max_retries=retries, retry_exceptions=True)(_call)
@@ -93,6 +95,19 @@ def _ray(fn: Callable[[Any], Any], items: list, workers: int, init, init_args: t
     finally:
         if started:
             ray.shutdown()
+
+
+def _importable(fn: Callable | None) -> Callable | None:
+    """``fn`` as its module, imported by name, has it. A function of ``__main__`` (a command
+    run as ``python -m staxbt.bench``) would reach a Ray worker by value, each function with
+    its own copy of the module's globals (a setup would fill one copy, the task read another);
+    by name, the worker imports the module and both share it."""
+    if fn is None or getattr(fn, "__module__", None) != "__main__":
+        return fn
+    spec = getattr(sys.modules["__main__"], "__spec__", None)
+    if spec is None:  # a script, not a module: nothing to import it by
+        return fn
+    return getattr(importlib.import_module(spec.name), fn.__qualname__)
 
 
 def _as_finished(ray, pending: dict) -> Iterable[Any]:

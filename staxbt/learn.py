@@ -215,9 +215,7 @@ def make_dataset(out: Path, count: int, sensor: str, seed: int, config: Config,
             if not _shard_path(out, k).exists()]
     bar = _bar(sum(min(SHARD, count - job[1] * SHARD) for job in jobs), "frame", progress)
     written, lost = 0, []
-    from staxbt import learn  # by the module's name, for a Ray worker to import (not __main__)
-
-    for n in run_tasks(learn._write_shard, jobs, workers, executor=executor, address=address):
+    for n in run_tasks(_write_shard, jobs, workers, executor=executor, address=address):
         if isinstance(n, Failed):
             lost.append(f"shard {n.item[1]} ({n.reason})")
             continue
@@ -393,6 +391,25 @@ def tv(p: np.ndarray, q: np.ndarray) -> float:
     return 0.5 * float(np.abs(_normalised(p) - _normalised(q)).sum())
 
 
+def _predicted(data: Sequence[Path], net, limit: int | None) -> Iterator[tuple]:
+    """(shard, index in it, predicted 2-D distributions) of the frames of ``data``, at most
+    ``limit``, predicted 16 at a time."""
+    seen = 0
+    for path in read_shards(data):
+        shard = load_shard(path)
+        inputs = unpack_inputs(shard)
+        for start in range(0, len(inputs), 16):
+            for j, p2d in enumerate(net.predict(inputs[start:start + 16])):
+                if limit is not None and seen >= limit:
+                    return
+                seen += 1
+                yield shard, start + j, p2d
+
+
+def _mean(values: list) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
 def evaluate(data: Sequence[Path], model_path: Path | None = None, limit: int | None = None,
              cutoff: float | None = None) -> dict:
     """The learned and the frame's exact distribution against the label, every aspect ratio
@@ -403,41 +420,26 @@ def evaluate(data: Sequence[Path], model_path: Path | None = None, limit: int | 
     tvs: dict[str, list[float]] = {"learned": [], "frame": []}
     keeps: dict[str, list[bool]] = {"learned": [], "frame": []}
     per_ratio: dict[float, list[float]] = {r: [] for r in net.ratios}
-    seen = 0
-    for path in read_shards(data):
-        shard = load_shard(path)
-        inputs = unpack_inputs(shard)
+    frames = 0
+    for shard, i, p2d in _predicted(data, net, limit):
+        frames += 1
         ratios = [float(r) for r in shard["ratios"]]
-        k_target = ratios.index(1.0) if 1.0 in ratios else 0
-        for start in range(0, len(inputs), 16):
-            p2d = net.predict(inputs[start:start + 16])
-            for j in range(len(p2d)):
-                i = start + j
-                if limit is not None and seen >= limit:
-                    break
-                seen += 1
-                learned = [column_distribution(p2d[j][net.ratios.index(r)], cutoff)
-                           for r in ratios]
-                for k, r in enumerate(ratios):
-                    if shard["label_1d"][i][k].sum() > 0:
-                        per_ratio[r].append(tv(learned[k], shard["label_1d"][i][k]))
-                label = shard["label_1d"][i][k_target]
-                if label.sum() <= 0:
-                    continue
-                u = int(shard["target_u"][i])
-                for name, p in (("learned", learned[k_target]),
-                                ("frame", shard["frame_1d"][i][k_target])):
-                    tvs[name].append(tv(p, label))
-                    keeps[name].append(bool(p[u] > 0))
-        if limit is not None and seen >= limit:
-            break
-    return {"frames": seen, "scored": len(tvs["learned"]),
-            "tv_learned": float(np.mean(tvs["learned"])) if tvs["learned"] else None,
-            "tv_frame_exact": float(np.mean(tvs["frame"])) if tvs["frame"] else None,
-            "keeps_true_learned": float(np.mean(keeps["learned"])) if keeps["learned"] else None,
-            "keeps_true_frame_exact": float(np.mean(keeps["frame"])) if keeps["frame"] else None,
-            "tv_learned_by_ratio": {str(r): float(np.mean(v)) if v else None
-                                    for r, v in per_ratio.items()}}
+        learned = [column_distribution(p2d[net.ratios.index(r)], cutoff) for r in ratios]
+        for k, r in enumerate(ratios):
+            if shard["label_1d"][i][k].sum() > 0:
+                per_ratio[r].append(tv(learned[k], shard["label_1d"][i][k]))
+        k = ratios.index(1.0) if 1.0 in ratios else 0  # the target's own aspect ratio
+        label, u = shard["label_1d"][i][k], int(shard["target_u"][i])
+        if label.sum() <= 0:
+            continue
+        for name, p in (("learned", learned[k]), ("frame", shard["frame_1d"][i][k])):
+            tvs[name].append(tv(p, label))
+            keeps[name].append(bool(p[u] > 0))
+    return {"frames": frames, "scored": len(tvs["learned"]),
+            "tv_learned": _mean(tvs["learned"]), "tv_frame_exact": _mean(tvs["frame"]),
+            "keeps_true_learned": _mean(keeps["learned"]),
+            "keeps_true_frame_exact": _mean(keeps["frame"]),
+            "tv_learned_by_ratio": {str(r): _mean(v) for r, v in per_ratio.items()}}
 
 
 # --- shipping -------------------------------------------------------------------------------
@@ -595,6 +597,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _main(args: argparse.Namespace) -> int:
     config = load_config(args.config)
+    if args.command == "dataset" and args.address and args.executor != "ray":
+        raise CliError("--address is for --executor ray")
     if args.command == "dataset":
         n = make_dataset(args.out, args.count, args.sensor, args.seed, config, args.workers,
                          not args.quiet, args.executor, args.address)

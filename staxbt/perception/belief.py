@@ -23,7 +23,7 @@ import numpy as np
 from staxbt.config import Config
 from staxbt.perception.depth import needs_restoring, restore
 from staxbt.perception.objects import ObservedObject, estimate_objects
-from staxbt.perception.occupancy import Occupancy, history, occupancy_model
+from staxbt.perception.occupancy import Occupancy, OccupancyModel, history, occupancy_model
 from staxbt.perception.rectify import (
     effective_sensor,
     nearest_around,
@@ -150,8 +150,8 @@ def occupancy_depth(frame: Observation, mask: np.ndarray, rectified: bool) -> np
         else frame.depth
 
 
-def _learned(occupancy: dict[float, Occupancy], model, depth: np.ndarray, mask: np.ndarray,
-             config: Config) -> dict[float, Occupancy]:
+def _learned(occupancy: dict[float, Occupancy], model: OccupancyModel, depth: np.ndarray,
+             mask: np.ndarray, config: Config) -> dict[float, Occupancy]:
     """The exact occupancy with LAX-RAY's P_t in place of its own, in the exact one's units
     (a pose's mean silhouette pixels) so that both read alike wherever they meet."""
     from staxbt.perception.laxray import LearnedModelError, load  # torch: only if learned

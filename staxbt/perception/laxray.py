@@ -46,11 +46,15 @@ def build_network(ratios: int, width: int = 16) -> Any:
     """The untrained network: ``ratios`` output channels, ``width`` channels at its base."""
     import torch
     from torch import nn
+    from torch.nn import functional
 
     def conv(cin: int, cout: int, stride: int = 1) -> nn.Module:
         return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1), nn.ReLU(inplace=True))
 
     w = width
+
+    def _up(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+        return functional.interpolate(x, size=like.shape[-2:], mode="nearest")
 
     class LaxRay(nn.Module):
         def __init__(self) -> None:
@@ -78,12 +82,6 @@ def build_network(ratios: int, width: int = 16) -> Any:
             return self.out(d1) + self.skip(x)
 
     return LaxRay()
-
-
-def _up(x: Any, like: Any) -> Any:
-    from torch.nn import functional
-
-    return functional.interpolate(x, size=like.shape[-2:], mode="nearest")
 
 
 def distributions(logits: Any) -> Any:
