@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 import html
+import os
+import shutil
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -28,7 +30,7 @@ from staxbt.bt.recorder import (
     read_recording,
     write_recording,
 )
-from staxbt.bt.trial import run_tree_trial
+from staxbt.bt.trial import StepReport, run_tree_trial
 from staxbt.cli import CliError, register_bad_input, run_cli
 from staxbt.config import Config
 from staxbt.perception.belief import perceive
@@ -64,31 +66,73 @@ def summary(rec: Recording) -> str:
     return "\n".join(lines)
 
 
-def tick_view(rec: Recording, k: int) -> str:
+def tick_view(rec: Recording, k: int, width: int = 0) -> str:
+    """The tree at tick ``k``: each node's status and its own feedback; lines cut at
+    ``width`` characters (0: not cut)."""
     ticks = {t["tick"]: t for t in rec.ticks}
     if k not in ticks:
         raise CliError(f"no tick {k}: the recording holds ticks 1..{max(ticks, default=0)}")
     tick = ticks[k]
     status = {n["id"]: n for n in tick["nodes"]}
+    outline = rec.start["tree"]
+    children = _children(outline)
     lines = [f"tick {k} (root {tick['root']}, t = {tick['t']:.3f} s)"]
-    for node in rec.start["tree"]:
+    for node in outline:
         seen = status.get(node["id"])
         mark = SYMBOLS.get(seen["status"], "?") if seen else "·"
-        feedback = f"  — {seen['feedback']}" if seen and seen["feedback"] else ""
+        own = own_feedback(seen["feedback"], [status[c]["feedback"] for c in
+                                              children[node["id"]] if c in status]) \
+            if seen and seen["feedback"] else ""
+        feedback = f"  — {own}" if own else ""
         line = f" (line {node['line']})" if node["line"] else ""
         lines.append(f"{'  ' * node['depth']}{mark} {node['name']} [{node['type']}]{line}"
                      f"{feedback}")
     lines.append("blackboard changes:" if tick["blackboard"] else "blackboard: no change")
     lines += [f"  {key} = {value}" for key, value in tick["blackboard"].items()]
-    return "\n".join(lines)
+    return "\n".join(clip(line, width) for line in lines)
 
 
-def interactive(rec: Recording, stdin=sys.stdin) -> int:
+def _children(outline: list[dict]) -> dict[str, list[str]]:
+    """Each node's children's ids, from the depth-first outline with depths."""
+    children: dict[str, list[str]] = {node["id"]: [] for node in outline}
+    parents: list[str] = []
+    for node in outline:
+        del parents[node["depth"]:]
+        if parents:
+            children[parents[-1]].append(node["id"])
+        parents.append(node["id"])
+    return children
+
+
+def own_feedback(feedback: str, of_children: Sequence[str]) -> str:
+    """A node's feedback without its children's, which it quotes ("'child' failed: <the
+    child's feedback>") so that the root alone tells the whole reason; each child's line
+    shows its own."""
+    for quoted in of_children:
+        if quoted:
+            feedback = feedback.replace(f": {quoted}", "", 1)
+    return feedback
+
+
+def clip(line: str, width: int) -> str:
+    """``line`` cut to ``width`` characters with an ellipsis (0: as it is)."""
+    return line if width <= 0 or len(line) <= width else line[:width - 1] + "…"
+
+
+def terminal_width() -> int:
+    """The terminal's columns ($COLUMNS first); 0 (never cut) when the output goes to a pipe
+    or a file, which keeps every word for grep."""
+    if "COLUMNS" not in os.environ and not sys.stdout.isatty():
+        return 0
+    return shutil.get_terminal_size((120, 24)).columns
+
+
+def interactive(rec: Recording, stdin=sys.stdin, width: int = 0) -> int:
     ticks = [t["tick"] for t in rec.ticks]
     if not ticks:
         raise CliError("the recording holds no tick")
     i = 0
-    print(tick_view(rec, ticks[i]))
+    print(tick_view(rec, ticks[i], width))
     for line in stdin:
         command = line.strip()
         if command in ("q", "quit"):
@@ -102,7 +146,7 @@ def interactive(rec: Recording, stdin=sys.stdin) -> int:
         else:
             print("commands: n (next tick), p (previous), <tick number>, q (quit)")
             continue
-        print(tick_view(rec, ticks[i]))
+        print(tick_view(rec, ticks[i], width))
     return 0
 
 
@@ -178,6 +222,10 @@ def replay(rec: Recording) -> int:
     if not rec.complete:
         print(f"replay: the recording is incomplete (the trial did not end: it holds "
               f"{len(rec.ticks)} ticks); comparing those")
+    recorded = rec.topic("/step")
+    # Starting a physics robot alone can take seconds: say what is coming first.
+    print(f"replay: running the trial again on {start['robot']} ({len(recorded)} step(s), "
+          f"{len(rec.ticks)} ticks recorded) ...", flush=True)
     config = _config(rec)
     scene = parse_scene(start["scene"], "recording", config.shelf)
     robot = make_robot(start["robot"], config, scene)
@@ -186,7 +234,8 @@ def replay(rec: Recording) -> int:
         tree.write_text(start["tree_xml"])
         again_path = Path(tmp) / "again.mcap"
         run_tree_trial(robot, config, scene, tree, horizon=start["horizon"],
-                       seed=start["seed"], policy=start.get("policy"), record=again_path)
+                       seed=start["seed"], policy=start.get("policy"), record=again_path,
+                       on_step=lambda report: print(_progress(report, recorded), flush=True))
         again = read_recording(again_path)
     first = _first_difference(rec, again, whole=rec.complete)
     if first is None:
@@ -199,6 +248,16 @@ def replay(rec: Recording) -> int:
     print(f"replay: tick {first} differs:\n  recorded: {_statuses(rec, first)}\n"
           f"  replayed: {_statuses(again, first)}")
     return 1
+
+
+def _progress(report: StepReport, recorded: list[dict]) -> str:
+    """One replayed step, and whether it is the recorded one."""
+    k = report.step
+    same = k <= len(recorded) and recorded[k - 1]["action"] == report.action
+    note = "as recorded" if same else ("recorded: " + recorded[k - 1]["action"]
+                                       if k <= len(recorded) else "past the recording")
+    return (f"  step {k} of {len(recorded)}: {report.action} -> {report.outcome}, visibility "
+            f"{report.visibility:.2f} ({note})")
 
 
 def _tick_key(tick: dict) -> list:
@@ -245,6 +304,9 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--replay", action="store_true", help="re-run and compare the ticks")
     group.add_argument("--recover", type=Path, metavar="OUT",
                        help="write a complete, indexed copy of a (crash-truncated) recording")
+    parser.add_argument("--width", type=int, metavar="COLUMNS",
+                        help="--tick, --step: cut lines at this many characters (default: the "
+                        "terminal's width, none into a pipe; 0: never)")
     return parser
 
 
@@ -252,12 +314,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     def body() -> int:
+        if args.width is not None and args.width < 0:
+            raise CliError(f"--width must be 0 (never cut) or more, got {args.width}")
+        width = terminal_width() if args.width is None else args.width
         rec = read_recording(args.file)
         if args.tick is not None:
-            print(tick_view(rec, args.tick))
+            print(tick_view(rec, args.tick, width))
             return 0
         if args.step:
-            return interactive(rec)
+            return interactive(rec, width=width)
         if args.export:
             return export(rec, args.export)
         if args.replay:
