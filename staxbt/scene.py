@@ -19,6 +19,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +42,11 @@ from staxbt.render.sensor import Sensor, depth_metres
 from staxbt.world.generate import floor_cover, generate_scenes
 from staxbt.world.objects import FLOOR
 from staxbt.world.scene import Scene, load_scene, load_scenes, save_scenes
+
+if TYPE_CHECKING:
+    from staxbt.perception.belief import Belief
+    from staxbt.policies.base import PolicyBase
+    from staxbt.world.action import Action
 
 register_bad_input(FrameError)
 
@@ -116,18 +122,44 @@ def _sensor_panels(exact: Observation, scene: Scene, config: Config) -> list[np.
 
 
 def _belief(args: argparse.Namespace, config: Config) -> int:
-    from staxbt.actions.overlay import belief_overlay_for_scene
+    from staxbt.perception.belief import perceive
 
     frame = _frame_form(args)
     _picture_out(args)
+    policy = _ranking_policy(args, config)  # its error before any work
     if frame:
         return _belief_of_frame(args, config)
     index = args.index or 0
     scene = load_scene(args.file, index, config.shelf)
-    save_png(belief_overlay_for_scene(scene, config, scale=args.scale), args.out)
+    belief = perceive(observe_state(scene.state, Camera.from_config(config.camera)), config)
+    ranked = policy.rank(belief)
+    title = f"{args.file.name}, scene {index}: {scene.n_objects} objects, seed {scene.seed}"
+    save_png(_overlay(args, belief, ranked, policy.name, title), args.out)
     print(_describe(index, scene, config))
+    print(f"{len(ranked)} action(s) ranked by {policy.name}; the top {min(args.top, len(ranked))} "
+          f"labelled")
     print(f"wrote the belief overlay to {args.out}")
     return 0
+
+
+def _ranking_policy(args: argparse.Namespace, config: Config) -> PolicyBase:
+    """The policy whose ranking the belief picture labels (refused before any work)."""
+    from staxbt.policies.base import PolicyError, make_policy
+
+    if not 0 <= args.top <= 20:
+        raise CliError(f"--top must lie in 0..20, got {args.top}")
+    try:
+        return make_policy(args.policy, config, Camera.from_config(config.camera))
+    except PolicyError as exc:
+        raise CliError(f"--policy: {exc}") from None
+
+
+def _overlay(args: argparse.Namespace, belief: Belief, ranked: list[Action], ranked_by: str,
+             title: str) -> np.ndarray:
+    from staxbt.actions.overlay import belief_overlay
+
+    return belief_overlay(belief, ranked, scale=args.scale, top=args.top, ranked_by=ranked_by,
+                          title=title)
 
 
 def _option(name: str) -> str:
@@ -162,9 +194,6 @@ def _frame_form(args: argparse.Namespace) -> bool:
 
 def _belief_of_frame(args: argparse.Namespace, config: Config) -> int:
     """Perceive one frame saved from a real camera and draw its belief overlay."""
-    from staxbt.actions.generate import generate_actions
-    from staxbt.actions.overlay import belief_overlay
-    from staxbt.actions.planning import scene_from_belief
     from staxbt.perception.belief import perceive
     from staxbt.perception.depth import NoUsableDepthError
 
@@ -187,16 +216,17 @@ def _belief_of_frame(args: argparse.Namespace, config: Config) -> int:
         belief = perceive(frame, config)
     except NoUsableDepthError as exc:
         raise CliError(f"depth {args.depth}: {exc}") from None
-    view = Camera.from_config(config.camera)
-    actions = generate_actions(scene_from_belief(belief), config, view)
-    picture = belief_overlay(belief, actions, scale=args.scale)
+    policy = _ranking_policy(args, config)  # on the frame's perception, as it would run
+    actions = policy.rank(belief)
+    picture = _overlay(args, belief, actions, policy.name, f"frame {args.rgb.name} + "
+                       f"{args.depth.name}, noise model {sensor}")
     cam = frame.camera
     print(f"frame {cam.width}x{cam.height} from {args.rgb} and {args.depth}: {valid:.0%} of the "
           f"pixels returned depth; camera at ({', '.join(f'{v:.3f}' for v in cam.position)}) "
           f"m, {'level' if cam.level else 'drawn into the level view'}; noise model {sensor}")
     seen = "seen" if belief.target_seen else "not seen"
     print(f"{len(belief.objects)} object(s) seen, target {seen}, target visibility estimate "
-          f"{belief.visibility:.3f}; {len(actions)} action(s) generated")
+          f"{belief.visibility:.3f}; {len(actions)} action(s) ranked by {policy.name}")
     save_png(picture, args.out)
     print(f"wrote the belief overlay to {args.out}")
     return 0
@@ -237,6 +267,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "16-bit depth image (default 0.001: millimetres)")
     belief.add_argument("--sensor", default=None, help="depth noise model: carmine or l515 "
                         "(default: the config's, else carmine)")
+    belief.add_argument("--policy", default="darss", help="the policy whose ranking is drawn "
+                        "(default darss)")
+    belief.add_argument("--top", type=int, default=5, help="how many of the ranked actions to "
+                        "draw, numbered (default 5)")
     for cmd, func in ((render, _render), (belief, _belief)):
         cmd.add_argument("--out", type=Path, required=True, help="output PNG")
         cmd.add_argument("--scale", type=int, default=2, help="pixel scale of the picture")

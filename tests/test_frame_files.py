@@ -20,6 +20,7 @@ import tomli_w
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
+from staxbt.actions.overlay import overlay_size
 from staxbt.config import DEFAULT
 from staxbt.perception.belief import perceive
 from staxbt.render.camera import Camera, tilted
@@ -146,7 +147,8 @@ def test_saved_frames_in_every_format_are_perceived(frame, tmp_path, capsys, rgb
     assert f"frame {W}x{H}" in text and "drawn into the level view" in text
     assert "object(s) seen" in text and "target visibility estimate" in text
     picture = np.asarray(Image.open(out))
-    assert picture.shape == (240 + 48, 2 * 320 + 6, 3)  # the overlay of the level view
+    width, height = overlay_size(320, 240, scale=1, titled=True)
+    assert picture.shape == (height, width, 3)  # the overlay of the level view
 
 
 def test_a_saved_level_frame_is_perceived_as_the_frame_in_memory(tmp_path):

@@ -3,14 +3,23 @@ render, the result plots (behaviour, not pixels)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
+from matplotlib.legend import Legend
 
+from staxbt import debug
+from staxbt.actions.overlay import belief_figure, labelled
 from staxbt.bt.recorder import read_recording
 from staxbt.bt.trial import run_tree_trial
 from staxbt.config import DEFAULT
 from staxbt.debug import main as debug_main
 from staxbt.debug import own_feedback
+from staxbt.perception.belief import perceive
+from staxbt.policies.base import make_policy
+from staxbt.render.camera import Camera
+from staxbt.render.observation import observe_state
 from staxbt.robots.foss import FossRobot
+from staxbt.scene import main as scene_main
 
 from helpers import generated
 
@@ -74,3 +83,83 @@ def test_replay_reports_progress_step_by_step(recording, capsys):
     assert all(line.endswith("(as recorded)") for line in progress)
     assert progress[0].startswith(f"  step 1 of {len(steps)}: {steps[0]['action']}")
     assert out[-1].startswith("replay: the same")
+
+
+@pytest.fixture(scope="module")
+def ranked_belief():
+    scene = generated(8, 1, 5)[0]
+    camera = Camera.from_config(DEFAULT.camera)
+    belief = perceive(observe_state(scene.state, camera), DEFAULT)
+    return belief, make_policy("darss", DEFAULT, camera).rank(belief)
+
+
+def _legends(figure) -> dict[str, list[str]]:
+    return {legend.get_title().get_text(): [t.get_text() for t in legend.get_texts()]
+            for legend in figure.findobj(Legend)}
+
+
+def test_the_belief_picture_numbers_exactly_the_top_actions(ranked_belief):
+    belief, ranked = ranked_belief
+    assert len(ranked) > 10
+    figure = belief_figure(belief, ranked, top=5, ranked_by="darss")
+    rgb = figure.axes[0]
+    labels = [t.get_text() for t in rgb.texts]  # the arrows are text-less annotations
+    assert sorted(t for t in labels if t) == ["1", "2", "3", "4", "5"]
+    assert labels.count("") == 5  # five arrows, not one per generated action
+    legends = _legends(figure)
+    entries = legends[f"top 5 of {len(ranked)} actions, ranked by darss"]
+    assert [e.split("  ")[0] for e in entries] == ["1", "2", "3", "4", "5"]
+    assert ranked[0].object_id in entries[0]
+    assert {"push", "destack", "P_t (this observation)", "P'_t (history)"} <= \
+        set(legends["colours"])
+
+
+def test_the_two_bar_charts_are_told_apart(ranked_belief):
+    belief, ranked = ranked_belief
+    figure = belief_figure(belief, ranked)
+    bars = [ax for ax in figure.axes if ax.get_xlabel() == "image column u (px)"]
+    assert len(bars) == 2
+    assert bars[0].get_title().startswith("P_t") and bars[1].get_title().startswith("P'_t")
+    colours = [ax.patches[0].get_facecolor() for ax in bars]
+    assert colours[0] != colours[1] and all(ax.get_ylabel() for ax in bars)
+
+
+def test_an_executed_action_outside_the_top_is_drawn_as_executed(ranked_belief):
+    _, ranked = ranked_belief
+    assert [label for label, _ in labelled(ranked, 3, executed=ranked[7])] == \
+        ["1", "2", "3", "executed"]
+    assert [label for label, _ in labelled(ranked, 3, executed=ranked[1])] == ["1", "2", "3"]
+
+
+def test_step_pictures_say_action_outcome_and_visibility(recording, tmp_path, monkeypatch,
+                                                         capsys):
+    drawn = []
+
+    def spy(belief, actions=(), executed=None, **options):
+        drawn.append((list(actions), executed, options))
+        return np.zeros((4, 4, 3), np.uint8)
+
+    monkeypatch.setattr(debug, "belief_overlay", spy)
+    assert debug_main([str(recording), "--export", str(tmp_path / "x")]) == 0
+    steps = read_recording(recording).topic("/step")
+    assert len(drawn) == len(steps) + 1  # and the final look
+    for step, (ranked, executed, options) in zip(steps, drawn, strict=False):
+        title = options["title"]
+        assert title.startswith(f"step {step['step']} of {len(steps)}: {step['action']} -> "
+                                f"{step['outcome']}")
+        assert title.endswith(f"-> {step['visibility']:.2f}")
+        assert executed.describe() == step["action"]
+        assert ranked and options["count"] >= len(ranked)
+    assert drawn[-1][2]["title"].startswith(f"after step {len(steps)}: visibility")
+
+
+def test_scene_belief_labels_the_policys_top_actions(tmp_path, capsys):
+    out = tmp_path / "s.jsonl"
+    assert scene_main(["generate", "--objects", "8", "--seed", "1", "--out", str(out)]) == 0
+    png = tmp_path / "b.png"
+    assert scene_main(["belief", str(out), "--out", str(png), "--top", "3", "--scale", "1"]) == 0
+    assert "ranked by darss; the top 3 labelled" in capsys.readouterr().out
+    assert scene_main(["belief", str(out), "--out", str(png), "--top", "99"]) == 2
+    assert scene_main(["belief", str(out), "--out", str(png), "--policy", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "--top must lie in 0..20" in err and "--policy" in err

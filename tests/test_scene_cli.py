@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image
 
+from staxbt.actions.overlay import overlay_size
 from staxbt.scene import main
 
 
@@ -42,8 +43,9 @@ def test_belief_overlay_shows_pink_occupancy(tmp_path):
     png = tmp_path / "b.png"
     assert main(["belief", str(out), "--out", str(png), "--scale", "1"]) == 0
     image = np.asarray(Image.open(png)).astype(int)
-    assert image.shape == (240 + 48, 2 * 320 + 6, 3)
+    width, height = overlay_size(320, 240, scale=1, titled=True)
+    assert image.shape == (height, width, 3)
     r, g, b = image[..., 0], image[..., 1], image[..., 2]
     pink = (r > 180) & (g < 120) & (b > 120)
-    assert pink[:240].sum() > 50  # the 2-D distribution tints the image
-    assert pink[240:].sum() > 20  # and the 1-D bars are drawn below it
+    assert pink[:height - 250].sum() > 50  # the 2-D distribution tints the image
+    assert pink[height - 250:].sum() > 20  # and P_t's bars are drawn below it

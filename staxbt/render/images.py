@@ -30,6 +30,7 @@ def label_color(label: int) -> tuple[int, int, int]:
 
 
 def segmentation_to_rgb(segmentation: np.ndarray) -> np.ndarray:
+    """Each label in its :func:`label_color`."""
     labels = np.unique(segmentation)
     palette = np.zeros((int(labels.max()) + 1, 3), np.uint8)
     for label in labels:
@@ -38,6 +39,7 @@ def segmentation_to_rgb(segmentation: np.ndarray) -> np.ndarray:
 
 
 def side_by_side(images: list[np.ndarray], gap: int = 4) -> np.ndarray:
+    """The images left to right, ``gap`` white pixels apart, top-aligned."""
     height = max(im.shape[0] for im in images)
     parts = []
     for i, im in enumerate(images):
@@ -49,6 +51,17 @@ def side_by_side(images: list[np.ndarray], gap: int = 4) -> np.ndarray:
 
 
 def save_png(image: np.ndarray, path: str | Path, scale: int = 1) -> None:
+    """Write ``image`` (H, W, 3) uint8 as PNG, each pixel repeated ``scale`` times."""
     if scale > 1:
         image = np.kron(image, np.ones((scale, scale, 1), np.uint8))
     Image.fromarray(image).save(path)
+
+
+def figure_rgb(figure) -> np.ndarray:
+    """The pixels of a matplotlib ``Figure`` (H, W, 3) uint8, drawn off-screen (no pyplot, so
+    no global state and no display needed)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(figure)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
