@@ -180,18 +180,37 @@ def export(rec: Recording, out: Path) -> int:
         if k >= len(obs):
             break
         belief = perceive(obs[k], config, belief)
-        chosen = action_from_json(step.get("action_detail"))
+        ranked, count = _ranking_before(rec, step)
         name = f"step_{step['step']:02d}.png"
-        save_png(belief_overlay(belief, [], chosen=chosen if chosen and belief.has(
-            chosen.object_id) else None), out / name)
+        save_png(belief_overlay(belief, ranked, action_from_json(step.get("action_detail")),
+                                count=count, ranked_by=rec.start.get("policy") or "",
+                                title=step_title(step, len(steps), belief.visibility)),
+                 out / name)
         pages.append((name, step))
     if len(obs) > len(steps):  # the final look
         belief = perceive(obs[len(steps)], config, belief)
-        save_png(belief_overlay(belief), out / "final.png")
+        verdict = f"; verdict {rec.end['verdict'].upper()}" if rec.end else ""
+        save_png(belief_overlay(belief, title=f"after step {len(steps)}: visibility "
+                                f"{belief.visibility:.2f}{verdict}"), out / "final.png")
         pages.append(("final.png", None))
     (out / "index.html").write_text(_html(rec, pages))
     print(f"wrote {len(pages)} picture(s) and index.html to {out}")
     return 0
+
+
+def _ranking_before(rec: Recording, step: dict) -> tuple[list, int]:
+    """The head of the last ranking made before ``step`` (as recorded), and its length."""
+    made = [m for m in rec.topic("/policy/ranked") if m["t"] <= step["t"]]
+    if not made:
+        return [], 0
+    return [action_from_json(a) for a in made[-1]["actions"]], made[-1]["count"]
+
+
+def step_title(step: dict, steps: int, before: float) -> str:
+    """What a step picture says: the action, its outcome, the visibility before and after."""
+    why = f" ({step['outcome_reason']})" if step.get("outcome_reason") else ""
+    return (f"step {step['step']} of {steps}: {step['action']} -> {step['outcome']}{why}; "
+            f"visibility {before:.2f} -> {step['visibility']:.2f}")
 
 
 def _html(rec: Recording, pages: list) -> str:
