@@ -35,7 +35,14 @@ from staxbt.config import LIMITS, Config
 from staxbt.perception.depth import restore
 from staxbt.render.camera import Camera
 from staxbt.render.frame_files import FrameError, load_frame
-from staxbt.render.images import depth_to_rgb, save_png, segmentation_to_rgb, side_by_side
+from staxbt.render.images import (
+    depth_to_rgb,
+    figure_rgb,
+    label_objects,
+    save_png,
+    segmentation_to_rgb,
+    titled_panels,
+)
 from staxbt.render.observation import Observation, observe_state
 from staxbt.render.renderer import target_visibility, visibility_for
 from staxbt.render.sensor import Sensor, depth_metres
@@ -95,19 +102,33 @@ def _picture_out(args: argparse.Namespace) -> None:
 def _render(args: argparse.Namespace, config: Config) -> int:
     _picture_out(args)
     scene = load_scene(args.file, args.index, config.shelf)
+    figure = scene_figure(scene, config, f"{args.file.name}, "
+                          f"{_describe(args.index, scene, config)}", args.scale)
+    save_png(figure_rgb(figure), args.out)
+    print(_describe(args.index, scene, config))
+    print(f"wrote {' | '.join(ax.get_title() for ax in figure.axes)} to {args.out}")
+    return 0
+
+
+def scene_figure(scene: Scene, config: Config, title: str, scale: int = 2):
+    """The scene as the camera sees it: RGB (through the configured sensor, and what perception
+    restores of it) and segmentation, titled, each object's id at the object (a matplotlib
+    ``Figure``; its axes are the panels, left to right)."""
     exact = observe_state(scene.state, Camera.from_config(config.camera))
     if config.sensor.model == "ideal":
         panels = [exact.rgb, depth_to_rgb(exact.depth)]
-        what = "RGB | depth | segmentation"
+        titles = ["RGB", "depth (near = bright)"]
     else:
         panels = _sensor_panels(exact, scene, config)
-        what = (f"the {config.sensor.model} camera's RGB | its depth (no return in red) | "
-                "the depth restored | segmentation")
-    picture = side_by_side([*panels, segmentation_to_rgb(exact.segmentation)])
-    save_png(picture, args.out, scale=args.scale)
-    print(_describe(args.index, scene, config))
-    print(f"wrote {what} to {args.out}")
-    return 0
+        titles = [f"the {config.sensor.model} camera's RGB", "its depth (no return in red)",
+                  "the depth restored"]
+    titles.append("segmentation, object ids")
+    figure = titled_panels([*panels, segmentation_to_rgb(exact.segmentation)], titles,
+                           f"{title}, seed {scene.seed}", scale)
+    names = {**exact.labels, exact.target_label: "target"}
+    for ax in (figure.axes[0], figure.axes[-1]):
+        label_objects(ax, exact.segmentation, names)
+    return figure
 
 
 def _sensor_panels(exact: Observation, scene: Scene, config: Config) -> list[np.ndarray]:

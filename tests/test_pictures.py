@@ -20,6 +20,7 @@ from staxbt.render.camera import Camera
 from staxbt.render.observation import observe_state
 from staxbt.robots.foss import FossRobot
 from staxbt.scene import main as scene_main
+from staxbt.scene import scene_figure
 
 from helpers import generated
 
@@ -163,3 +164,16 @@ def test_scene_belief_labels_the_policys_top_actions(tmp_path, capsys):
     assert scene_main(["belief", str(out), "--out", str(png), "--policy", "nope"]) == 2
     err = capsys.readouterr().err
     assert "--top must lie in 0..20" in err and "--policy" in err
+
+
+def test_the_scene_render_has_titles_and_every_seen_objects_id():
+    scene = generated(8, 1, 5)[0]
+    figure = scene_figure(scene, DEFAULT, "s.jsonl, scene 0")
+    assert [ax.get_title() for ax in figure.axes] == ["RGB", "depth (near = bright)",
+                                                      "segmentation, object ids"]
+    assert figure.texts[0].get_text() == f"s.jsonl, scene 0, seed {scene.seed}"
+    seen = observe_state(scene.state, Camera.from_config(DEFAULT.camera))
+    ids = {seen.labels[label] for label in np.unique(seen.segmentation) if label in seen.labels}
+    assert len(ids) >= 6
+    for ax in (figure.axes[0], figure.axes[2]):
+        assert {t.get_text() for t in ax.texts} == ids  # the target is hidden: no "target"

@@ -20,7 +20,7 @@ def test_generate_check_render(tmp_path, capsys):
     png = tmp_path / "s.png"
     assert main(["render", str(out), "--index", "1", "--out", str(png), "--scale", "1"]) == 0
     image = np.asarray(Image.open(png))
-    assert image.shape == (240, 3 * 320 + 2 * 4, 3)
+    assert image.shape[1] > 3 * 320 and image.shape[0] > 240  # three panels, titled
 
 
 def test_bad_input_is_one_line_and_exit_status_2(tmp_path, capsys):

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from staxbt.perception.belief import Belief
-from staxbt.render.images import depth_to_rgb, figure_rgb
+from staxbt.render.images import depth_to_rgb, figure_rgb, label_objects
 from staxbt.world.action import Action
 from staxbt.world.objects import FLOOR
 
@@ -96,17 +96,6 @@ def _image(ax, picture: np.ndarray, title: str) -> None:
     ax.set_title(title, fontsize=10)
     ax.set_xticks([])
     ax.set_yticks([])
-
-
-def label_objects(ax, segmentation: np.ndarray, names: dict[int, str]) -> None:
-    """Each named label's name at the centre of its visible pixels."""
-    for label, name in names.items():
-        rows, cols = np.nonzero(segmentation == label)
-        if len(rows):
-            ax.text(cols.mean() + 0.5, rows.mean() + 0.5, name, fontsize=8, ha="center",
-                    va="center", color="black",
-                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
-                          "alpha": 0.8})
 
 
 def _bars(ax, values: np.ndarray, colour: str, title: str) -> None:

@@ -65,3 +65,42 @@ def figure_rgb(figure) -> np.ndarray:
     canvas = FigureCanvasAgg(figure)
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+def label_objects(ax, segmentation: np.ndarray, names: dict[int, str]) -> None:
+    """Each named label's name on a matplotlib image axes, at the centre of its visible
+    pixels (a label with none is left out)."""
+    for label, name in names.items():
+        rows, cols = np.nonzero(segmentation == label)
+        if len(rows):
+            ax.text(cols.mean() + 0.5, rows.mean() + 0.5, name, fontsize=8, ha="center",
+                    va="center", color="black",
+                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
+                          "alpha": 0.8})
+
+
+def titled_panels(panels: list[np.ndarray], titles: list[str], title: str = "",
+                  scale: int = 2):
+    """The images left to right, each under its title, ``title`` above all, as a matplotlib
+    ``Figure`` (one figure pixel per image pixel at ``scale``: nothing is resampled); its
+    image axes are ``figure.axes``, in order."""
+    from matplotlib.figure import Figure
+
+    gap, head = 16, 24 + 30 * bool(title)
+    widths = [im.shape[1] * scale for im in panels]
+    height = max(im.shape[0] for im in panels) * scale
+    size = (sum(widths) + gap * (len(panels) + 1), head + height + gap)
+    figure = Figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
+    x = gap
+    for im, w, name in zip(panels, widths, titles, strict=True):
+        h = im.shape[0] * scale
+        ax = figure.add_axes((x / size[0], 1 - (head + h) / size[1], w / size[0], h / size[1]))
+        ax.imshow(im, interpolation="nearest")
+        ax.set_title(name, fontsize=10)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        x += w + gap
+    if title:
+        figure.text(0.5, 1 - 8 / size[1], title, ha="center", va="top", fontsize=11,
+                    fontweight="bold")
+    return figure
