@@ -127,7 +127,7 @@ def scene_figure(scene: Scene, config: Config, title: str, scale: int = 2):
                            f"{title}, seed {scene.seed}", scale)
     names = {**exact.labels, exact.target_label: "target"}
     for ax in (figure.axes[0], figure.axes[-1]):
-        label_objects(ax, exact.segmentation, names)
+        label_objects(ax, exact.segmentation, names, fontsize=6 if scale < 2 else 8)
     return figure
 
 

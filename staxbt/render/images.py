@@ -67,13 +67,14 @@ def figure_rgb(figure) -> np.ndarray:
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-def label_objects(ax, segmentation: np.ndarray, names: dict[int, str]) -> None:
+def label_objects(ax, segmentation: np.ndarray, names: dict[int, str],
+                  fontsize: float = 8) -> None:
     """Each named label's name on a matplotlib image axes, at the centre of its visible
     pixels (a label with none is left out)."""
     for label, name in names.items():
         rows, cols = np.nonzero(segmentation == label)
         if len(rows):
-            ax.text(cols.mean() + 0.5, rows.mean() + 0.5, name, fontsize=8, ha="center",
+            ax.text(cols.mean() + 0.5, rows.mean() + 0.5, name, fontsize=fontsize, ha="center",
                     va="center", color="black",
                     bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
                           "alpha": 0.8})
