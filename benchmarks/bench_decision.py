@@ -22,6 +22,7 @@ from _common import one_core
 
 one_core()
 
+from staxbt.bench import count_axis, plain_log_axis  # noqa: E402
 from staxbt.config import DEFAULT  # noqa: E402
 from staxbt.perception.belief import perceive  # noqa: E402
 from staxbt.policies import make_policy  # noqa: E402
@@ -73,7 +74,9 @@ def main() -> None:
         fig, ax = plt.subplots(figsize=(5, 3.5))
         for policy in POLICIES:
             ax.plot(counts, [1000 * t for t in table[policy]], marker="o", label=policy)
-        ax.set(xlabel="occluding objects", ylabel="decision time per step (ms)", yscale="log")
+        ax.set(ylabel="decision time per step (ms)")
+        plain_log_axis(ax)
+        count_axis(ax, counts)
         ax.grid(alpha=0.3)
         ax.legend()
         fig.tight_layout()

@@ -479,12 +479,17 @@ def _physics_lines(cells: list[dict | None]) -> list[str]:
 
 
 def plot(summary: dict, policies: list[str], objects: list[int], path: Path) -> None:
-    import matplotlib
+    """``results.png``: success rate, steps and decision time against the object count."""
+    results_figure(summary, policies, objects).savefig(path, dpi=110)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, (ax_sr, ax_steps, ax_time) = plt.subplots(1, 3, figsize=(14, 4))
+def results_figure(summary: dict, policies: list[str], objects: list[int]):
+    """The figure of :func:`plot` (a matplotlib ``Figure``, no pyplot: no global state)."""
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    fig = Figure(figsize=(14, 4), layout="constrained")
+    ax_sr, ax_steps, ax_time = fig.subplots(1, 3)
     for p in policies:
         ns = [n for n in objects if (p, n) in summary]
         cells = [summary[(p, n)] for n in ns]
@@ -494,15 +499,43 @@ def plot(summary: dict, policies: list[str], objects: list[int], path: Path) -> 
                         [c["q3"] - c["median"] for c in cells]])
         ax_steps.errorbar(ns, med, yerr=err, marker="o", capsize=3, label=p)
         ax_time.plot(ns, [1000 * c["decision_s"] for c in cells], marker="o", label=p)
-    ax_sr.set(xlabel="occluding objects", ylabel="success rate (%)", ylim=(0, 105))
-    ax_steps.set(xlabel="occluding objects", ylabel="steps (median, quartiles)")
-    ax_time.set(xlabel="occluding objects", ylabel="decision time per step (ms)", yscale="log")
+    ax_sr.set(ylabel="success rate (%)", ylim=(0, 105))
+    ax_steps.set(ylabel="steps (median, quartiles)")
+    ax_steps.yaxis.set_major_locator(MaxNLocator(integer=True))  # steps are counted
+    ax_time.set(ylabel="decision time per step (ms)")
+    plain_log_axis(ax_time)
     for ax in (ax_sr, ax_steps, ax_time):
+        count_axis(ax, objects)
         ax.grid(alpha=0.3)
-    ax_sr.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if len(policies) <= 5:
+        ax_sr.legend()
+    else:  # a long legend would hide the curves: beside the plots instead
+        fig.legend(*ax_sr.get_legend_handles_labels(), loc="outside right upper",
+                   fontsize=8)
+    return fig
+
+
+def count_axis(ax, counts: Sequence[int], label: str = "occluding objects") -> None:
+    """An x-axis of object counts: a tick at each count and only there (one count alone
+    would get ticks at 5.8, 6.0, 6.2)."""
+    from matplotlib.ticker import FixedLocator, NullLocator
+
+    ticks = sorted(set(counts))
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ax.xaxis.set_minor_locator(NullLocator())
+    pad = max(1.0, (ticks[-1] - ticks[0]) * 0.05)
+    ax.set_xlim(ticks[0] - pad, ticks[-1] + pad)
+    ax.set_xlabel(label)
+
+
+def plain_log_axis(ax) -> None:
+    """A logarithmic y-axis labelled in plain numbers (25, 30, 100), not 2.5 x 10^1."""
+    from matplotlib.ticker import LogFormatter
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(LogFormatter(labelOnlyBase=False))
+    # Between the decades too, as long as the axis spans few enough of them to stay legible.
+    ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
 
 
 # --- the command ------------------------------------------------------------------------------

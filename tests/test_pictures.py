@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.legend import Legend
 
 from staxbt import debug
 from staxbt.actions.overlay import belief_figure, labelled
+from staxbt.bench import results_figure
 from staxbt.bt.recorder import read_recording
 from staxbt.bt.trial import run_tree_trial
 from staxbt.config import DEFAULT
@@ -177,3 +179,38 @@ def test_the_scene_render_has_titles_and_every_seen_objects_id():
     assert len(ids) >= 6
     for ax in (figure.axes[0], figure.axes[2]):
         assert {t.get_text() for t in ax.texts} == ids  # the target is hidden: no "target"
+
+
+def _cells(policies: list[str], objects: list[int]) -> dict:
+    return {(p, n): {"sr": 90.0, "median": 3.5, "q1": 2.0, "q3": 5.0,
+                     "decision_s": 0.02 + 0.001 * n} for p in policies for n in objects}
+
+
+def _labels(figure, axis: str = "x") -> list[list[str]]:
+    FigureCanvasAgg(figure).draw()
+    return [[t.get_text() for t in getattr(ax, f"get_{axis}ticklabels")() if t.get_text()]
+            for ax in figure.axes]
+
+
+@pytest.mark.parametrize("objects", [[6], [6, 10, 16, 20], [6, 8, 10, 12, 14, 16]])
+def test_result_plots_tick_the_object_counts_only(objects):
+    figure = results_figure(_cells(["darss", "baseline"], objects), ["darss", "baseline"],
+                            objects)
+    assert _labels(figure) == [[str(n) for n in objects]] * 3
+    steps = _labels(figure, "y")[1]
+    assert steps and all(label.lstrip("−-").isdigit() for label in steps)
+
+
+def test_the_decision_time_axis_reads_in_plain_numbers():
+    figure = results_figure(_cells(["darss"], [6, 16]), ["darss"], [6, 16])
+    FigureCanvasAgg(figure).draw()
+    ax = figure.axes[2]
+    shown = [t.get_text() for t in [*ax.get_yticklabels(), *ax.get_yticklabels(minor=True)]
+             if t.get_text()]
+    assert shown and all(label.replace(".", "").isdigit() for label in shown)
+
+
+def test_many_policies_put_the_legend_beside_the_plots():
+    policies = [f"darss#size={1 + i / 10}" for i in range(8)]
+    figure = results_figure(_cells(policies, [6, 10]), policies, [6, 10])
+    assert figure.legends and not figure.axes[0].get_legend()
