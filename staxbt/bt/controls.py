@@ -26,6 +26,7 @@ shared with :mod:`staxbt.bt.decorators`.
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Callable, Generator, Iterator, Mapping
 from collections.abc import Sequence as SequenceOf
 from typing import Any, ClassVar
@@ -43,22 +44,43 @@ class TreeLogicError(RuntimeError):
     """The tree broke a rule while ticking (BT.CPP ``LogicError``), e.g. a child returned IDLE."""
 
 
+class Skipped(enum.Enum):
+    """BT.CPP's SKIPPED, which py_trees' Status lacks: a node a pre-condition (``_skipIf``,
+    ``_while``) passed over. Its status stays INVALID (IDLE); its parent reads SKIPPED."""
+
+    SKIPPED = "SKIPPED"
+
+
+SKIPPED = Skipped.SKIPPED
+#: What a parent can read from a ticked child.
+ChildStatus = Status | Skipped
 #: What a node's ``_run`` returns: yields the nodes it ticks, returns its own new status.
-RunGenerator = Generator[Behaviour, None, Status]
+RunGenerator = Generator[Behaviour, None, ChildStatus]
 
 
 def halt(node: Behaviour) -> None:
     """BT.CPP ``haltChild()``: halt ``node`` if it is RUNNING, then reset it to INVALID (IDLE)."""
     if node.status == RUNNING:
         node.stop(INVALID)
+        on_halted = getattr(node, "on_halted", None)  # a node's _onHalted script
+        if on_halted is not None:
+            on_halted()
     else:
         # Nothing to cancel: a finished node only needs its status cleared.
         node.status = INVALID
 
 
+def was_skipped(node: Behaviour) -> bool:
+    """Whether ``node``'s last tick was SKIPPED (BT.CPP: the status it told its parent)."""
+    return getattr(node, "skipped", False)
+
+
 def tick_child(child: Behaviour) -> RunGenerator:
     """Tick ``child`` (yielding every node it ticks, for visitors) and return its status."""
+    child.skipped = False
     yield from child.tick()
+    if child.skipped:
+        return SKIPPED
     if child.status == INVALID:
         raise TreeLogicError(f"'{child.name}' returned INVALID; a ticked node must return "
                         "SUCCESS, FAILURE or RUNNING")
@@ -72,6 +94,9 @@ def drive(node: Behaviour, run: Callable[[], RunGenerator]) -> Iterator[Behaviou
     status = yield from run()
     if status == RUNNING:
         node.status = RUNNING
+    elif status is SKIPPED:
+        node.stop(INVALID)
+        node.skipped = True
     else:
         node.stop(status)
     yield node
@@ -134,6 +159,7 @@ class _InOrder(ControlNode):
 
     def reset_state(self) -> None:
         self._index = 0
+        self._skipped = 0
 
     def _run(self) -> RunGenerator:
         while self._index < len(self.children):
@@ -145,7 +171,11 @@ class _InOrder(ControlNode):
             if status == self.STOP:
                 self.feedback_message = describe(child, self.STOPPED)
                 return self.STOP
+            self._skipped += status is SKIPPED
             self._index += 1
+        if self._skipped == len(self.children):
+            self.feedback_message = f"all {len(self.children)} children skipped"
+            return SKIPPED
         self.feedback_message = f"all {len(self.children)} children {self.ALL}"
         return SUCCESS if self.STOP == FAILURE else FAILURE
 
@@ -188,6 +218,7 @@ class _Reactive(ControlNode):
     ALL: ClassVar[str] = "succeeded"
 
     def _run(self) -> RunGenerator:
+        skipped = 0
         for child in self.children:
             status = yield from self._tick(child)
             if status == RUNNING:
@@ -199,6 +230,10 @@ class _Reactive(ControlNode):
             if status == self.STOP:
                 self.feedback_message = describe(child, self.STOPPED)
                 return self.STOP
+            skipped += status is SKIPPED
+        if skipped == len(self.children):
+            self.feedback_message = f"all {len(self.children)} children skipped"
+            return SKIPPED
         self.feedback_message = f"all {len(self.children)} children {self.ALL}"
         return SUCCESS if self.STOP == FAILURE else FAILURE
 
@@ -282,7 +317,10 @@ class Parallel(ControlNode):
 
     def _run(self) -> RunGenerator:
         needed, allowed = self._thresholds()
+        # BT.CPP: with success_count="-1" (all), a skipped child counts as a success.
+        all_needed = self.get_input("success_count") < 0
         count = len(self.children)
+        skipped = 0
         for index, child in enumerate(self.children):
             if index not in self._completed:
                 status = yield from self._tick(child)
@@ -290,15 +328,20 @@ class Parallel(ControlNode):
                     self._successes += 1
                 if status == FAILURE:
                     self._failures += 1
-                if status != RUNNING:
+                if status is SKIPPED:
+                    skipped += 1  # not completed: ticked again next time
+                elif status != RUNNING:
                     self._completed.add(index)
-            if self._successes >= needed:
+            if self._successes >= needed or (all_needed and self._successes + skipped >= needed):
                 self.feedback_message = f"{self._successes} of {count} children succeeded"
                 return SUCCESS
             if count - self._failures < needed or self._failures == allowed:
                 self.feedback_message = (f"{self._failures} of {count} children failed "
                                          f"({needed} successes needed)")
                 return FAILURE
+        if skipped == count:
+            self.feedback_message = f"all {count} children skipped"
+            return SKIPPED
         self.feedback_message = (f"{self._successes} succeeded, {self._failures} failed, "
                                  f"{count - len(self._completed)} running")
         return RUNNING

@@ -44,6 +44,7 @@ from staxbt.bt.controls import (
     FAILURE,
     INVALID,
     RUNNING,
+    SKIPPED,
     SUCCESS,
     RunGenerator,
     describe,
@@ -104,9 +105,9 @@ class Inverter(DecoratorNode):
 
     def _run(self) -> RunGenerator:
         status = yield from tick_child(self.child)
-        if status == RUNNING:
-            self.feedback_message = describe(self.child, "is running")
-            return RUNNING
+        if status == RUNNING or status is SKIPPED:
+            self.feedback_message = describe(self.child, f"returned {status.value}")
+            return status
         inverted = FAILURE if status == SUCCESS else SUCCESS
         self.feedback_message = (describe(self.child, f"returned {status.value}")
                                  + f"; inverted to {inverted.value}")
@@ -124,7 +125,7 @@ class ForceSuccess(DecoratorNode):
     def _run(self) -> RunGenerator:
         status = yield from tick_child(self.child)
         self.feedback_message = describe(self.child, f"returned {status.value}")
-        return RUNNING if status == RUNNING else SUCCESS
+        return status if status == RUNNING or status is SKIPPED else SUCCESS
 
 
 class ForceFailure(DecoratorNode):
@@ -138,7 +139,7 @@ class ForceFailure(DecoratorNode):
     def _run(self) -> RunGenerator:
         status = yield from tick_child(self.child)
         self.feedback_message = describe(self.child, f"returned {status.value}")
-        return RUNNING if status == RUNNING else FAILURE
+        return status if status == RUNNING or status is SKIPPED else FAILURE
 
 
 class KeepRunningUntilFailure(DecoratorNode):
@@ -188,6 +189,9 @@ class _Loop(DecoratorNode):
                 self.feedback_message = describe(self.child, "is running") + \
                     f" ({self.ROUND} {self._rounds + 1})"
                 return RUNNING
+            if status is SKIPPED:
+                self.feedback_message = describe(self.child, "was skipped")
+                return SKIPPED
             if status != self.AGAIN:
                 self.feedback_message = self._ended(status)
                 return status

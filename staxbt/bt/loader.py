@@ -41,7 +41,7 @@ from __future__ import annotations
 import re
 import uuid
 from collections import Counter
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from difflib import get_close_matches
 from pathlib import Path
@@ -67,15 +67,14 @@ from staxbt.bt.ports import (
     parse_reference,
 )
 from staxbt.bt.registry import NodeModel, NodeRegistry
+from staxbt.bt.script import Program, ScriptSyntaxError, parse_script
+from staxbt.bt.scripting import CONDITION_ATTRIBUTES, Scripted, ScriptScope, attach_conditions
 from staxbt.config import LIMITS
 
 FORMAT_VERSION = "4"
-# BT.CPP pre/post-condition scripts: staxbt has no script engine.
-SCRIPT_ATTRIBUTES = frozenset({"_skipIf", "_successIf", "_failureIf", "_while", "_onSuccess",
-                               "_onFailure", "_onHalted", "_post"})
 # BT.CPP's explicit notation, <Action ID="Grasp"/>, names the type in the ID attribute.
 EXPLICIT_TAGS = frozenset({"Action", "Condition", "Control", "Decorator"})
-_SUBTREE_OWN_ATTRIBUTES = frozenset({"ID", "name", "_autoremap"})
+_SUBTREE_OWN_ATTRIBUTES = frozenset({"ID", "name", "_autoremap"}) | CONDITION_ATTRIBUTES
 TEXT_LABEL = "<string>"
 
 
@@ -328,7 +327,20 @@ def _type_name(element: XmlElement) -> str:
 
 
 def _port_attributes(element: XmlElement) -> dict[str, str]:
-    return {k: v for k, v in element.attrs.items() if k not in RESERVED_ATTRIBUTES}
+    return {k: v for k, v in element.attrs.items()
+            if k not in RESERVED_ATTRIBUTES and k not in CONDITION_ATTRIBUTES}
+
+
+def _condition_scripts(element: XmlElement) -> dict[str, str]:
+    return {k: v for k, v in element.attrs.items() if k in CONDITION_ATTRIBUTES}
+
+
+def _script_problem(element: XmlElement, attribute: str, text: str,
+                    error: ScriptSyntaxError) -> tuple[str, str]:
+    """(problem, fix) for a script that does not parse."""
+    return (f"<{_type_name(element)}> {attribute}=\"{text}\": script error at column "
+            f"{error.column}: {error.problem}",
+            "fix the script (trees/README.md, 'Scripting', has the language)")
 
 
 class _NodeChecker:
@@ -351,11 +363,9 @@ class _NodeChecker:
         self.problems.append(TreeLoadError(self.doc.file, element.line, problem, fix))
 
     def _check(self, element: XmlElement) -> None:
-        scripts = sorted(SCRIPT_ATTRIBUTES & set(element.attrs))
-        if scripts:
-            self._problem(element, f"<{element.tag}> uses the script attribute '{scripts[0]}'",
-                          "staxbt has no script engine: express the condition as a node")
-        elif element.tag == "SubTree":
+        for attribute, text in _condition_scripts(element).items():
+            self._check_script(element, attribute, text)
+        if element.tag == "SubTree":
             self._check_subtree(element)
         elif element.tag == "SubTreePlus":
             self._problem(element, "<SubTreePlus> is BehaviorTree.CPP v3 syntax",
@@ -377,6 +387,12 @@ class _NodeChecker:
         model = self.registry.get(type_name)
         if self._check_children(element, type_name, model):
             self._check_ports(element, type_name, model)
+
+    def _check_script(self, element: XmlElement, attribute: str, text: str) -> None:
+        try:
+            parse_script(text)
+        except ScriptSyntaxError as error:
+            self._problem(element, *_script_problem(element, attribute, text, error))
 
     def _check_children(self, element: XmlElement, type_name: str, model: NodeModel) -> bool:
         low, high = model.child_range
@@ -405,6 +421,9 @@ class _NodeChecker:
             self._problem(element, error.problem, error.fix)
             return
         literals = {name: b.value for name, b in bindings.items() if isinstance(b, Literal)}
+        for port in getattr(model.node_class, "SCRIPT_PORTS", ()):
+            if port in literals:
+                self._check_script(element, port, literals[port])
         complaint = model.node_class.check_config(literals, len(element.children))
         if complaint is not None:
             self._problem(element, *complaint)
@@ -484,6 +503,8 @@ class _Spec:
     tree_id: str
     bindings: dict[str, Binding]
     children: list[_Spec]
+    conditions: dict[str, Program] = field(default_factory=dict)
+    resolve: Callable[[str], str] | None = None  # the scope's, for the node's scripts
 
 
 @dataclass
@@ -491,6 +512,11 @@ class _Use:
     port: Port
     line: int
     type_name: str
+
+
+def _parsed_conditions(element: XmlElement) -> dict[str, Program]:
+    # Pass 2 reported every script that does not parse, so these parse.
+    return {k: parse_script(v) for k, v in _condition_scripts(element).items()}
 
 
 def _segment(element: XmlElement) -> str:
@@ -550,7 +576,7 @@ class _Planner:
         children = [self._node(child, scope, child_path, tree_id) for child, child_path
                     in zip(element.children, _child_paths(path, element.children), strict=True)]
         return _Spec(model.name, element.attrs.get("name", type_name), element.line, path,
-                     tree_id, bindings, children)
+                     tree_id, bindings, children, _parsed_conditions(element), scope.resolve)
 
     def _subtree(self, element: XmlElement, scope: _Scope, path: str, tree_id: str) -> _Spec:
         target = element.attrs["ID"]
@@ -569,7 +595,9 @@ class _Planner:
                 self.seeds[_join(namespace, attribute)] = (value, element.line)
         tree = self.doc.trees[target]
         child = self._node(tree.children[0], inner, _child_paths(path, tree.children)[0], target)
-        return _Spec("SubTree", _segment(element), element.line, path, tree_id, {}, [child])
+        # The SubTree node itself lives in the parent's scope, and so do its conditions.
+        return _Spec("SubTree", _segment(element), element.line, path, tree_id, {}, [child],
+                     _parsed_conditions(element), scope.resolve)
 
     def _new_namespace(self, parent: str, label: str) -> str:
         base = _join(parent, re.sub(r"[^A-Za-z0-9_]", "_", label))
@@ -718,6 +746,20 @@ def load_tree(source: str | Path, registry: NodeRegistry, *,
 def _build(spec: _Spec, registry: NodeRegistry, file: str,
            sources: dict[uuid.UUID, NodeSource]) -> Behaviour:
     children = [_build(child, registry, file, sources) for child in spec.children]
+    node = _create(spec, registry, file, children)
+    if spec.resolve is not None and (spec.conditions or isinstance(node, Scripted)):
+        scope = ScriptScope(spec.resolve, MappingProxyType(dict(registry.enums)),
+                            f"{file}:{spec.line}")
+        if isinstance(node, Scripted):
+            node.bind_scripts(scope)
+        if spec.conditions:
+            attach_conditions(node, spec.conditions, scope)
+    sources[node.id] = NodeSource(file, spec.line, spec.path, spec.tree_id, spec.type_name)
+    return node
+
+
+def _create(spec: _Spec, registry: NodeRegistry, file: str,
+            children: list[Behaviour]) -> Behaviour:
     node: Behaviour
     try:
         if spec.type_name == "SubTree":
@@ -727,7 +769,6 @@ def _build(spec: _Spec, registry: NodeRegistry, file: str,
     except Exception as error:  # a node's own constructor: report it like any load problem
         raise TreeLoadError(file, spec.line, f"building <{spec.type_name}> failed: {error}",
                             "fix the node's registration arguments or its constructor") from error
-    sources[node.id] = NodeSource(file, spec.line, spec.path, spec.tree_id, spec.type_name)
     return node
 
 

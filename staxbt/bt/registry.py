@@ -32,7 +32,7 @@ from typing import Any
 from py_trees.behaviour import Behaviour
 from py_trees.common import Status
 
-from staxbt.bt import controls, decorators
+from staxbt.bt import controls, decorators, scripting
 from staxbt.bt.ports import (
     Binding,
     NodeKind,
@@ -42,6 +42,7 @@ from staxbt.bt.ports import (
     bind_attributes,
     input_port,
 )
+from staxbt.bt.script import NODE_STATUS_ENUMS
 
 # Tags the XML format itself uses; no node may be registered under them.
 RESERVED_TAGS = frozenset({"root", "BehaviorTree", "TreeNodesModel", "SubTree", "SubTreePlus",
@@ -95,6 +96,14 @@ class NodeRegistry:
     def __init__(self) -> None:
         self._models: dict[str, NodeModel] = {}
         self._aliases: dict[str, str] = {}
+        #: Names scripts may use for numbers (BT.CPP ``registerScriptingEnum``).
+        self.enums: dict[str, int] = dict(NODE_STATUS_ENUMS)
+
+    def register_enum(self, name: str, value: int) -> None:
+        """Let scripts write ``name`` for ``value`` (BT.CPP ``registerScriptingEnum``)."""
+        if not _TAG_PATTERN.fullmatch(name) or name in ("true", "false"):
+            raise ValueError(f"{name!r} cannot be a script name")
+        self.enums[name] = int(value)
 
     def register(self, node_class: type[PortBehaviour], *, name: str | None = None,
                  builtin: bool = False, replace: bool = False, **kwargs: Any) -> NodeModel:
@@ -297,10 +306,12 @@ def builtin_registry(*, clock: decorators.Clock = time.monotonic) -> NodeRegistr
     """
     registry = NodeRegistry()
     for node_class in (*_BUILTIN_CONTROLS, *_BUILTIN_DECORATORS, AlwaysSuccess, AlwaysFailure,
-                       SetBlackboard):
+                       SetBlackboard, scripting.Script, scripting.ScriptCondition,
+                       scripting.Precondition):
         registry.register(node_class, builtin=True)
     registry.register(decorators.Timeout, builtin=True, clock=clock)
     registry.register(decorators.Delay, builtin=True, clock=clock)
+    registry.register(scripting.Sleep, builtin=True, clock=clock)
     # nav2's node: Groot2 does not know it, so it goes into the generated model.
     registry.register(controls.RecoveryNode)
     registry.register_alias("RetryUntilSuccesful", "RetryUntilSuccessful")  # BT.CPP's old typo
