@@ -39,19 +39,31 @@ PRIMITIVE_TYPES: tuple[str, ...] = ("str", "int", "float", "bool", "any")
 # A blackboard key as written inside braces; '@' addresses the root blackboard (BT.CPP 4.5+).
 KEY_PATTERN = re.compile(r"@?[A-Za-z_][A-Za-z0-9_]*")
 PORT_NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
-_INT_PATTERN = re.compile(r"[+-]?\d+")
-_TRUE_WORDS = ("true", "1")
-_FALSE_WORDS = ("false", "0")
+# BT.CPP's convertFromString<int> is std::from_chars: an optional '-' and digits at the very
+# start (no '+', no blank), whatever follows ignored ("3.9" is 3, "2abc" 2), within int32.
+_INT_PREFIX = re.compile(r"-?\d+")
+_INT32 = (-(2**31), 2**31 - 1)
+# BT.CPP's convertFromString<bool>: these words exactly, nothing else (" true", "yes" fail).
+_TRUE_WORDS = ("1", "true", "TRUE", "True")
+_FALSE_WORDS = ("0", "false", "FALSE", "False")
 # Attribute names the XML format reserves on every node.
 RESERVED_ATTRIBUTES = frozenset({"name", "ID"})
 
 
 def parse_bool(text: str) -> bool | None:
-    """An XML boolean (true/false/1/0, any case, spaces around), or None if it is not one."""
-    word = text.strip().lower()
-    if word in _TRUE_WORDS + _FALSE_WORDS:
-        return word in _TRUE_WORDS
+    """An XML boolean as BT.CPP reads one (1, 0, true, True, TRUE, false, ...), or None."""
+    if text in _TRUE_WORDS + _FALSE_WORDS:
+        return text in _TRUE_WORDS
     return None
+
+
+def parse_int(text: str) -> int | None:
+    """An XML integer as BT.CPP reads one (see ``_INT_PREFIX``), or None if it is not one."""
+    match = _INT_PREFIX.match(text)
+    if match is None:
+        return None
+    value = int(match.group())
+    return value if _INT32[0] <= value <= _INT32[1] else None
 
 
 class PortDirection(enum.Enum):
@@ -177,8 +189,8 @@ class Port:
 
     def _convert_text(self, text: str) -> Any:
         stripped = text.strip()
-        if self.type == "int" and _INT_PATTERN.fullmatch(stripped):
-            return int(stripped)
+        if self.type == "int" and parse_int(text) is not None:
+            return parse_int(text)
         if self.type == "float":
             try:
                 value = float(stripped)
@@ -186,8 +198,8 @@ class Port:
                 value = math.nan
             if math.isfinite(value):
                 return value
-        if self.type == "bool" and parse_bool(stripped) is not None:
-            return parse_bool(stripped)
+        if self.type == "bool" and parse_bool(text) is not None:
+            return parse_bool(text)
         if self.type in ("str", "any"):
             return text
         raise PortValueError(
@@ -218,6 +230,9 @@ class Port:
                 raise PortError(error.problem) from error
         if self._accepts(value):
             return float(value) if self.type == "float" else value
+        converted = _number_as(self.type, value)
+        if converted is not None:
+            return converted
         raise PortError(
             f"port '{self.name}' expects {_TYPE_WORDS[self.type]}, "
             f"but the blackboard holds a {type(value).__name__}: {value!r}"
@@ -230,6 +245,18 @@ class Port:
             return isinstance(value, bool)
         numeric = (int, float) if self.type == "float" else (int,)
         return isinstance(value, numeric) and not isinstance(value, bool)
+
+
+def _number_as(type_name: str, value: Any) -> Any:
+    """A script's number as an int or bool port reads it (BT.CPP ``Any::cast``): a real
+    without fraction is an int, 0 and 1 are booleans; None if it does not convert."""
+    if not isinstance(value, int | float):
+        return None
+    if type_name == "int" and float(value).is_integer():
+        return int(value)
+    if type_name == "bool" and value in (0, 1):
+        return bool(value)
+    return None
 
 
 _TYPE_WORDS = {"int": "a whole number", "float": "a number", "bool": "true or false",

@@ -86,7 +86,9 @@ def test_missing_required_port(registry):
                  "certain amount of time, halt() the child if it is still running.)")
 
 
-@pytest.mark.parametrize(("value", "expected"), [("three", "'three'"), ("2.5", "'2.5'")])
+# BT.CPP 4.10 refuses these at load (its convertFromString<int> is std::from_chars).
+@pytest.mark.parametrize(("value", "expected"), [("three", "'three'"), ("+3", "'+3'"),
+                                                 (" 3", "' 3'"), ("2147483648", "'2147483648'")])
 def test_wrong_literal_type_for_an_int_port(registry, value, expected):
     xml = tree_xml(f"""<RetryUntilSuccessful num_attempts="{value}">
           <AlwaysSuccess/>
@@ -264,10 +266,11 @@ def test_subtree_literal_for_a_blackboard_typed_port(registry):
     assert "needs a Belief" in error.problem and error.fix.startswith("pass a blackboard")
 
 
-def test_script_attributes_are_refused(registry):
-    xml = tree_xml('<AlwaysSuccess _skipIf="done"/>')
-    assert_error(xml, registry, "_skipIf", "<AlwaysSuccess> uses the script attribute "
-                 "'_skipIf' — staxbt has no script engine: express the condition as a node")
+def test_a_script_that_does_not_parse_is_refused_at_load_with_its_column(registry):
+    xml = tree_xml('<AlwaysSuccess _skipIf="done &amp;&amp; (n &gt; 3"/>')
+    assert_error(xml, registry, "_skipIf", '<AlwaysSuccess> _skipIf="done && (n > 3": script '
+                 "error at column 15: unexpected the end of the script (expected ')') — fix the "
+                 "script (trees/README.md, 'Scripting', has the language)")
 
 
 def test_bad_autoremap_value(registry):
