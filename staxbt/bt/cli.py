@@ -10,11 +10,17 @@ command-line entry point is a two-line wrapper::
 
 from __future__ import annotations
 
+import json
 import sys
+import time
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
-from staxbt.bt.loader import analyse_tree
+import py_trees
+
+from staxbt.bt.controls import TreeLogicError, was_skipped
+from staxbt.bt.loader import TreeLoadError, analyse_tree, load_tree
+from staxbt.bt.ports import PortError
 from staxbt.bt.registry import NodeRegistry, node_table_markdown, tree_nodes_model
 
 OK, USER_ERROR = 0, 2
@@ -70,3 +76,70 @@ def main_table(registry: NodeRegistry, out: str | Path | TextIO, *,
     """Write the Markdown node table to a file path, ``"-"`` (stdout) or a stream."""
     text = node_table_markdown(registry, include_builtin=include_builtin)
     return _write(text, out, "node table", stdout or sys.stdout, stderr or sys.stderr)
+
+
+# BT.CPP's names of the statuses; py_trees' INVALID is BT.CPP's IDLE.
+_BTCPP_STATUS = {"SUCCESS": "SUCCESS", "FAILURE": "FAILURE", "RUNNING": "RUNNING",
+                 "INVALID": "IDLE"}
+
+
+def main_run(path: str | Path, builtin: NodeRegistry, domain: NodeRegistry, *,
+             max_ticks: int = 100, period: float = 0.01, as_json: bool = False,
+             blackboard: bool = False, stdout: TextIO | None = None,
+             stderr: TextIO | None = None) -> int:
+    """Tick a tree of built-in nodes with no robot, one tick as BT.CPP's ``tickExactlyOnce()``,
+    until it stops RUNNING or ``max_ticks``; print the root's status and the tick count.
+
+    ``domain`` (the staxbt nodes) only words the error for a tree that needs a robot. Between
+    two RUNNING ticks it waits ``period`` seconds, as BT.CPP's ``tickWhileRunning`` sleeps, so
+    Sleep, Delay and Timeout see time pass.
+    """
+    stdout = stdout or sys.stdout
+    stderr = stderr or sys.stderr
+    py_trees.blackboard.Blackboard.clear()
+    try:
+        loaded = load_tree(path, builtin)
+    except TreeLoadError as error:
+        print(_needs_robot(path, error, builtin, domain) or error, file=stderr)
+        return USER_ERROR
+    ticks, status = 0, "IDLE"
+    try:
+        while ticks < max_ticks:
+            if ticks:
+                time.sleep(period)
+            loaded.tree.tick()
+            ticks += 1
+            status = ("SKIPPED" if was_skipped(loaded.root)
+                      else _BTCPP_STATUS[loaded.root.status.name])
+            if status != "RUNNING":
+                break
+    except (TreeLogicError, PortError) as error:
+        print(f"error at tick {ticks + 1}: {error}", file=stderr)
+        return USER_ERROR
+    finally:
+        loaded.root.stop(py_trees.common.Status.INVALID)  # halt what still runs
+    report: dict[str, Any] = {"status": status, "ticks": ticks}
+    if blackboard:
+        report["blackboard"] = {key.lstrip("/"): value for key, value
+                                in sorted(py_trees.blackboard.Blackboard.storage.items())}
+    if as_json:
+        print(json.dumps(report, default=str), file=stdout)
+    else:
+        print(f"{loaded.file}: {status} after {ticks} tick{'s' if ticks != 1 else ''}",
+              file=stdout)
+        for key, value in report.get("blackboard", {}).items():
+            print(f"  {key} = {value!r}", file=stdout)
+    return OK
+
+
+def _needs_robot(path: str | Path, error: TreeLoadError, builtin: NodeRegistry,
+                 domain: NodeRegistry) -> str | None:
+    """A clearer message when the only trouble is a staxbt node, which needs a robot."""
+    if not error.problem.startswith("unknown node type <"):
+        return None
+    name = error.problem.removeprefix("unknown node type <").rstrip(">")
+    if name not in domain or name in builtin:
+        return None
+    return (f"{error.file}:{error.line}: <{name}> is a staxbt node, which needs a robot — "
+            f"'trees run' ticks built-in nodes only; run the trial with python -m staxbt.run "
+            f"--tree {path}")
