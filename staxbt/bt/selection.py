@@ -71,17 +71,22 @@ class NextFeasibleAction(PortBehaviour):
     KIND = NodeKind.ACTION
     DESCRIPTION = "Pop the next ranked action; FAILURE when the ranking is exhausted."
     PORTS = (inout_port("ranked", "ActionList", description="the remaining ranked actions"),
-             output_port("action", "Action", description="the action to try, or None"))
+             output_port("action", "Action", description="the action to try, or None"),
+             output_port("kind", "str", default="{action_kind}",
+                         description="its kind (push, rearrange, destack, stack), for "
+                                     "scripts"))
 
     def update(self) -> Status:
         ranked = list(self.get_optional("ranked") or [])
         if not ranked:
             self.set_output("action", None)
+            self.set_output("kind", "")
             self.feedback_message = "no feasible action left"
             return Status.FAILURE
         action = ranked.pop(0)
         self.set_output("ranked", ranked)
         self.set_output("action", action)
+        self.set_output("kind", action.kind)
         self.feedback_message = f"try: {action.describe()} ({len(ranked)} left)"
         return Status.SUCCESS
 
