@@ -211,10 +211,15 @@ class FetchArm:
         self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
         return self.base_pose @ self._link_matrix(self._tcp)
 
-    def link_poses(self, q: np.ndarray) -> dict[str, np.ndarray]:
-        """Every link's pose in the shelf frame, by link name."""
-        self._model.compute_forward_kinematics(self._full(np.asarray(q, dtype=float)))
-        return {name: self.base_pose @ self._link_matrix(i) for name, i in self._link_index.items()}
+    def link_poses(self, q: np.ndarray, *, torso: float | None = None,
+                   base_pose: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Every link's pose in the shelf frame, by link name; ``torso`` (m) and ``base_pose``
+        (base_link in the shelf frame) stand for the placement's where a real robot's differ."""
+        full = np.concatenate(([self.placement.torso if torso is None else torso],
+                               np.asarray(q, dtype=float)))
+        self._model.compute_forward_kinematics(full)
+        base = self.base_pose if base_pose is None else np.asarray(base_pose, dtype=float)
+        return {name: base @ self._link_matrix(i) for name, i in self._link_index.items()}
 
     def poses_of(self, q: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
         """The poses (len(names), 4, 4) of the named links in the shelf frame at ``q``."""

@@ -131,9 +131,7 @@ class OccupancyModel:
         t = config.target
         self.width, self.depth = t.width, t.depth
         self.heights = {r: t.width * r for r in config.occupancy.aspect_ratios}
-        (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
-        self.xs = _grid(xmin + t.width / 2, xmax - t.width / 2, config.occupancy.pose_step_x)
-        self.ys = _grid(ymin + t.depth / 2, ymax - t.depth / 2, config.occupancy.pose_step_y)
+        self.xs, self.ys = pose_grid(config)
         gx, gy = np.meshgrid(self.xs, self.ys)
         self._gx, self._gy = gx.ravel(), gy.ravel()
         self.entries = self._chords(self._gx, self._gy)
@@ -432,6 +430,15 @@ def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
         grown[:, :-1] |= out[:, 1:]
         out = grown
     return out
+
+
+def pose_grid(config: Config) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate target poses' centres on the floor (shelf frame, metres): xs (nx,) and
+    ys (ny,); ``Occupancy.possible[iy, ix]`` is the pose at (xs[ix], ys[iy])."""
+    t = config.target
+    (xmin, xmax), (ymin, ymax) = config.shelf.x_range, config.shelf.y_range
+    return (_grid(xmin + t.width / 2, xmax - t.width / 2, config.occupancy.pose_step_x),
+            _grid(ymin + t.depth / 2, ymax - t.depth / 2, config.occupancy.pose_step_y))
 
 
 def _grid(lo: float, hi: float, step: float) -> np.ndarray:

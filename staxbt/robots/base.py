@@ -123,7 +123,9 @@ class Robot(Protocol):
     Optional, looked up with ``getattr``: ``on_event(event, value)`` hears the trial's events
     (the "belief" a robot plans from), ``reach_filter`` drops from a policy's candidates what
     its arm cannot make (:class:`staxbt.robots.reach.ReachFilter`), ``true_state`` and
-    ``true_visibility`` give a simulator's truth for evaluation.
+    ``true_visibility`` give a simulator's truth for evaluation, ``frames()`` the robot's
+    frames now for a recording: a name -> 4x4 pose in the shelf frame of the tool ("tool")
+    and of every arm link (by its URDF name), never waiting for one ({} when none is known).
     """
 
     name: str

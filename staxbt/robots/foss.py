@@ -12,7 +12,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
+
 from staxbt.config import Config
+from staxbt.motion.tool import working_pose
 from staxbt.perception.belief import Belief
 from staxbt.robots.base import Motion, Outcome, ShelfRobot
 from staxbt.world.action import Action
@@ -29,6 +32,12 @@ class FossRobot(ShelfRobot):
         super().__init__(config, scene)
         self._motion: Motion | None = None
         self._resetting = False
+        self._tool: np.ndarray | None = None  # where the last executed move left the tool
+
+    def frames(self) -> dict[str, np.ndarray]:
+        """The tool's frame (no arm): the last executed move's contact point ``q``, carried as
+        far as its object moved, in the working orientation; {} before the first move."""
+        return {} if self._tool is None else {"tool": self._tool}
 
     def plan(self, action: Action) -> Motion | Outcome:
         if not self.config.motion.foss_reach:
@@ -74,5 +83,10 @@ class FossRobot(ShelfRobot):
         physical = self.resolve(motion.action)
         result = motion.plan if isinstance(motion.plan, MoveResult) else \
             apply_action(self.state, physical, self.config.actions)
+        before = self.state.get(physical.object_id).position
         self.state = result.state
-        return self._record(physical, Outcome.of_move(result))
+        outcome = Outcome.of_move(result)
+        if outcome.executed and self.state.has(physical.object_id):
+            moved = np.subtract(self.state.get(physical.object_id).position, before)
+            self._tool = working_pose(np.add(physical.q, moved))
+        return self._record(physical, outcome)

@@ -246,6 +246,24 @@ class FetchRobot:
     def reset_arm(self) -> Outcome:
         return reset_now(self)
 
+    def frames(self) -> dict[str, np.ndarray]:
+        """Every arm link and the tool ("tool", the TCP) by forward kinematics of the last
+        ``/joint_states`` with the base where odometry last put it (shelf frame, 4x4); {}
+        while either has not come (never waits: a recorder asks every tick)."""
+        try:
+            joints, odom = self._joints.get(timeout=0), self._odom.get(timeout=0)
+            if joints is None or odom is None:
+                return {}
+            torso, q = read_joints(joints)
+            base = np.linalg.inv(self.calibration.odom_shelf) @ frames.from_transform(
+                odom["pose"]["pose"])
+        except (BridgeError, ValueError, KeyError, TypeError):
+            return {}  # the trial's own checks report a lost bridge or a bad message
+        here = BasePlacement(float(base[0, 3]), float(base[1, 3]), frames.yaw_of(base), torso)
+        poses = self.stations.arms[0].link_poses(
+            q, torso=torso, base_pose=here.base_pose(self.config.sim.shelf_elevation))
+        return {**poses, "tool": poses["tcp"]}
+
     # --- watchdogs -----------------------------------------------------------------------
 
     def _check(self) -> None:

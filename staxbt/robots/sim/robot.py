@@ -251,6 +251,11 @@ class SimRobot(ShelfRobot):
         pose[2, 3] -= self.world.elevation
         return pose
 
+    def frames(self) -> dict[str, np.ndarray]:
+        """Every arm link where the motion has put it and the tool ("tool") as the physics
+        has it (shelf frame, 4x4)."""
+        return {**self.world.link_poses(), "tool": self.tool_pose()}
+
     # --- internals -----------------------------------------------------------------------
 
     def _read_state(self) -> tuple[ShelfState, dict[str, float]]:

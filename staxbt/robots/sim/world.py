@@ -195,6 +195,16 @@ class ShelfWorld:
         self.arm.set_root_pose(self.world_pose(base_pose))
         self.arm.set_qpos(np.concatenate(([torso], q)).astype(np.float32))
 
+    def link_poses(self) -> dict[str, np.ndarray]:
+        """Every link of the articulation (the arm's kinematic model, where the motion's
+        samples put it), by URDF name, as a 4x4 pose in the shelf frame."""
+        out = {}
+        for link in self.arm.get_links():
+            pose = link.entity_pose.to_transformation_matrix().astype(float)
+            pose[2, 3] -= self.elevation
+            out[link.name] = pose
+        return out
+
     def tcp_link_pose(self) -> np.ndarray:
         """The articulation's TCP link pose in the shelf frame (4x4)."""
         link = next(lk for lk in self.arm.get_links() if lk.name == "tcp")
