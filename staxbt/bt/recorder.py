@@ -1,25 +1,39 @@
 """Trial recordings: every tick, appended to an MCAP file as it happens (Foxglove opens it).
 
-Channels (JSON messages, one JSON schema each):
+Channels in Foxglove's own schemas (protobuf, ``foxglove-schemas-protobuf``; what each shows:
+:mod:`staxbt.bt.foxglove`):
+
+* ``/tf`` (foxglove.FrameTransforms): the camera at each observation, the tool and the arm's
+  links whenever they moved (checked after every tick), each a child of ``shelf``;
+* ``/scene`` (foxglove.SceneUpdate): the shelf, the believed objects and, where a simulator
+  knows them, the true ones, at the start and at each observation;
+* ``/occupancy`` (foxglove.Grid): the target's pose distribution on the floor, per observation;
+* ``/camera/calibration`` (foxglove.CameraCalibration), ``/camera/rgb``
+  (foxglove.CompressedImage), ``/camera/depth`` and ``/camera/segmentation``
+  (foxglove.RawImage): each new observation, as perception used it (the depth restored when it
+  came from a noisy camera); ``/camera/depth_raw`` (foxglove.RawImage): the depth as such a
+  camera delivered it (frame ``camera_raw`` with ``/camera/depth_raw/calibration`` where
+  perception redrew the frame from another pose).
+
+staxbt's own channels (JSON, each with the JSON Schema of :mod:`staxbt.bt.schemas`):
 
 * ``/trial/start`` and ``/trial/end``: what the trial was (scene, seed, robot, tree XML, config)
   and how it ended;
 * ``/bt/tick``: each node's status in that tick — captured while the tick runs, so a status a
   parent reset in the same tick is kept — its feedback message and XML line, and the
   blackboard keys that changed;
-* ``/camera/rgb`` (foxglove.CompressedImage), ``/camera/depth`` and ``/camera/segmentation``
-  (foxglove.RawImage), ``/camera/info``: each new observation, as perception used it (the
-  depth restored when it came from a noisy camera); ``/camera/depth_raw`` (foxglove.RawImage):
-  the depth as such a camera delivered it;
+* ``/camera/info``: the observation's camera and labels (what ``debug --export`` rebuilds
+  observations from);
 * ``/belief``: the occupancy distributions and their history, the visibility, the objects;
-* ``/policy/ranked``, ``/motion/plan``, ``/step``: rankings, motion plans, and each executed
-  step's action, outcome, visibility and timings.
+* ``/policy/ranked``, ``/motion/plan``, ``/robot/outcome``, ``/step``: rankings, motion plans,
+  outcomes and each executed step's action, outcome, visibility and timings.
 
 Records are written unchunked and committed after every tick together with a provisional end
 of file (:mod:`staxbt.bt.tailfile`), so the file on disk is at every moment one that any MCAP
 reader opens, holding every tick completed so far, even after a SIGKILL. :func:`read_recording`
-also reads a file torn some other way. Ctrl-C and SIGTERM close the file properly (the run
-command calls :meth:`Recorder.close`).
+also reads a file torn some other way, and recordings made before the Foxglove schemas (JSON
+images). Ctrl-C and SIGTERM close the file properly (the run command calls
+:meth:`Recorder.close`).
 """
 
 from __future__ import annotations
@@ -36,37 +50,49 @@ from typing import Any
 
 import numpy as np
 import py_trees
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Grid_pb2 import Grid
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf import json_format
+from google.protobuf.message import DecodeError
+from mcap.exceptions import McapError
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+from mcap_protobuf.decoder import DecoderFactory
+from mcap_protobuf.schema import register_schema
 from PIL import Image
 
+from staxbt.bt import foxglove
 from staxbt.bt.loader import LoadedTree
+from staxbt.bt.schemas import SCHEMAS
 from staxbt.bt.tailfile import CommittedFile
+from staxbt.config import Config
 from staxbt.perception.belief import Belief
 from staxbt.render.observation import Observation
 from staxbt.robots.base import Outcome
 from staxbt.world.action import Action
 
 PROFILE = "staxbt"
-_IMAGE_SCHEMAS = {
-    "foxglove.CompressedImage": {"type": "object", "properties": {
-        "timestamp": {"type": "object"}, "frame_id": {"type": "string"},
-        "format": {"type": "string"}, "data": {"type": "string", "contentEncoding": "base64"}}},
-    "foxglove.RawImage": {"type": "object", "properties": {
-        "timestamp": {"type": "object"}, "frame_id": {"type": "string"},
-        "width": {"type": "integer"}, "height": {"type": "integer"},
-        "encoding": {"type": "string"}, "step": {"type": "integer"},
-        "data": {"type": "string", "contentEncoding": "base64"}}},
+# Foxglove's schemas, protobuf-encoded.
+FOXGLOVE_TOPICS = {
+    "/tf": FrameTransforms, "/scene": SceneUpdate, "/occupancy": Grid,
+    "/camera/calibration": CameraCalibration, "/camera/depth_raw/calibration": CameraCalibration,
+    "/camera/rgb": CompressedImage, "/camera/depth": RawImage,
+    "/camera/segmentation": RawImage, "/camera/depth_raw": RawImage,
 }
-TOPICS = {
+# staxbt's own, JSON-encoded with the JSON Schemas of staxbt.bt.schemas.
+JSON_TOPICS = {
     "/trial/start": "staxbt.TrialStart", "/trial/end": "staxbt.TrialEnd",
-    "/bt/tick": "staxbt.Tick", "/camera/rgb": "foxglove.CompressedImage",
-    "/camera/depth": "foxglove.RawImage", "/camera/segmentation": "foxglove.RawImage",
-    "/camera/depth_raw": "foxglove.RawImage",
-    "/camera/info": "staxbt.CameraInfo", "/belief": "staxbt.Belief",
+    "/bt/tick": "staxbt.Tick", "/camera/info": "staxbt.CameraInfo", "/belief": "staxbt.Belief",
     "/policy/ranked": "staxbt.Ranking", "/motion/plan": "staxbt.MotionPlan",
     "/step": "staxbt.Step", "/robot/outcome": "staxbt.Outcome",
 }
+TOPICS = {**{t: c.DESCRIPTOR.full_name for t, c in FOXGLOVE_TOPICS.items()}, **JSON_TOPICS}
+RAW_FRAME = "camera_raw"  # the delivered depth's camera, where perception redrew the frame
+FRAME_TOLERANCE = 1e-6  # m (and rad, near enough): a frame that moved less is not sent again
 
 
 def action_json(action: Action | None) -> dict | None:
@@ -112,14 +138,6 @@ def summary(value: Any) -> Any:
     return type(value).__name__
 
 
-def _stamp(seconds: float) -> dict:
-    return {"sec": int(seconds), "nsec": int((seconds % 1) * 1e9)}
-
-
-def _b64(data: bytes) -> str:
-    return base64.b64encode(data).decode("ascii")
-
-
 class _StatusVisitor(py_trees.visitors.VisitorBase):
     """Collects each node's status as it is ticked (before a parent can reset it)."""
 
@@ -136,15 +154,20 @@ class _StatusVisitor(py_trees.visitors.VisitorBase):
 
 @dataclass
 class Recorder:
-    """Writes one trial to an MCAP file, tick by tick."""
+    """Writes one trial to an MCAP file, tick by tick. ``robot`` (optional) gives its frames
+    (``frames()``) and, on a simulator, the truth (``true_state()``); with ``config`` (the
+    trial's) the 3-D scene and the occupancy grid are recorded too."""
 
     path: Path
     loaded: LoadedTree
+    robot: Any = None
+    config: Config | None = None
     _handle: CommittedFile | None = None
     _writer: Writer | None = None
     _channels: dict[str, int] = field(default_factory=dict)
     _visitor: _StatusVisitor = field(default_factory=_StatusVisitor)
     _last: dict[str, Any] = field(default_factory=dict)
+    _frames: dict[str, np.ndarray] = field(default_factory=dict)  # as last sent on /tf
     _tick: int = 0
     _start: float = field(default_factory=time.perf_counter)
     _closed: bool = False
@@ -157,20 +180,51 @@ class Recorder:
         self._channels = _register(self._writer)
         self.loaded.tree.visitors.append(self._visitor)
         self.write("/trial/start", start)
+        self._robot_frames()
+        if self.config is not None:
+            self._proto("/scene", foxglove.scene(self.config, None, self._truth(), self._ns()))
         self._flush()
 
+    def _ns(self) -> int:
+        """Now, in nanoseconds since the trial began (log time and message stamps alike)."""
+        return int((time.perf_counter() - self._start) * 1e9)
+
     def write(self, topic: str, message: dict) -> None:
+        """One JSON message on a staxbt channel, stamped with the tick and the time."""
         if self._writer is None or self._closed:
             return
-        now = time.perf_counter() - self._start
-        ns = int(now * 1e9)
-        message = {"tick": self._tick, "t": round(now, 6), **message}
+        ns = self._ns()
+        message = {"tick": self._tick, "t": round(ns * 1e-9, 6), **message}
         self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns,
                                  data=json.dumps(message, default=str).encode())
+
+    def _proto(self, topic: str, message: Any) -> None:
+        """One message in a Foxglove schema (stamped by its builder with the same clock)."""
+        if self._writer is None or self._closed:
+            return
+        ns = self._ns()
+        self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns,
+                                 data=message.SerializeToString())
 
     def _flush(self) -> None:
         if self._handle is not None and not self._closed:
             self._handle.commit()
+
+    def _truth(self) -> Any:
+        true_state = getattr(self.robot, "true_state", None)
+        return true_state() if callable(true_state) else None
+
+    def _robot_frames(self) -> None:
+        """The tool and arm links on /tf, those that moved since they were last sent."""
+        frames = getattr(self.robot, "frames", None)
+        if not callable(frames):
+            return
+        moved = {name: np.asarray(pose, dtype=float) for name, pose in frames().items()
+                 if name not in self._frames
+                 or not np.allclose(self._frames[name], pose, atol=FRAME_TOLERANCE)}
+        if moved:
+            self._frames.update(moved)
+            self._proto("/tf", foxglove.transforms(moved, self._ns()))
 
     # --- per tick ---------------------------------------------------------------------------
 
@@ -197,6 +251,7 @@ class Recorder:
                 self._last[key] = text
         self.write("/bt/tick", {"root": tree.root.status.value, "nodes": nodes,
                                 "blackboard": changes})
+        self._robot_frames()
         self._flush()
 
     def on_event(self, event: str, value: Any) -> None:
@@ -204,7 +259,7 @@ class Recorder:
         if event == "belief":
             self.observation(value.observation)
             if value.delivered is not None:
-                self.delivered_depth(value.delivered)
+                self.delivered_depth(value.delivered, value.observation)
             self.belief(value)
         elif event == "ranked":
             self.write("/policy/ranked", {"count": len(value),
@@ -220,46 +275,53 @@ class Recorder:
                                         "duration": value.duration,
                                         "segments": _segments(value.plan)})
 
-    def delivered_depth(self, obs: Observation) -> None:
+    def delivered_depth(self, obs: Observation, used: Observation | None = None) -> None:
         """The depth as the camera delivered it (16UC1 millimetres or 32FC1 metres), beside
-        the restored depth perception used."""
+        the restored depth perception used; framed by its own camera where perception drew
+        the frame it used from another pose (``used``)."""
+        ns = self._ns()
+        frame = foxglove.CAMERA
+        if used is not None and obs.camera != used.camera:
+            frame = RAW_FRAME
+            self._proto("/tf", foxglove.transforms({frame: obs.camera.extrinsics}, ns))
+            self._proto("/camera/depth_raw/calibration",
+                        foxglove.calibration(obs.camera, ns, frame))
         mm = np.issubdtype(obs.depth.dtype, np.integer)
-        self._raw_image("/camera/depth_raw", _stamp(time.perf_counter() - self._start),
-                        obs.depth.astype("<u2" if mm else "<f4"), "16UC1" if mm else "32FC1")
+        self._proto("/camera/depth_raw", foxglove.raw_image(
+            obs.depth.astype("<u2" if mm else "<f4"), "16UC1" if mm else "32FC1", ns, frame))
 
     def observation(self, obs: Observation) -> None:
-        stamp = _stamp(time.perf_counter() - self._start)
-        png = io.BytesIO()
-        Image.fromarray(obs.rgb).save(png, format="PNG")
-        self.write("/camera/rgb", {"timestamp": stamp, "frame_id": "camera", "format": "png",
-                                   "data": _b64(png.getvalue())})
-        self._raw_image("/camera/depth", stamp, obs.depth.astype("<f4"), "32FC1")
-        self._raw_image("/camera/segmentation", stamp,
-                        np.clip(obs.segmentation, 0, 65535).astype("<u2"), "16UC1")
+        """An observation: the camera's pose and calibration, the images, the labels."""
+        ns = self._ns()
         cam = obs.camera
+        self._proto("/tf", foxglove.transforms({foxglove.CAMERA: cam.extrinsics}, ns))
+        self._proto("/camera/calibration", foxglove.calibration(cam, ns))
+        self._proto("/camera/rgb", foxglove.png_image(obs.rgb, ns))
+        self._proto("/camera/depth", foxglove.raw_image(obs.depth.astype("<f4"), "32FC1", ns))
+        self._proto("/camera/segmentation", foxglove.raw_image(
+            np.clip(obs.segmentation, 0, 65535).astype("<u2"), "16UC1", ns))
         self.write("/camera/info", {
             "width": cam.width, "height": cam.height, "fx": cam.fx, "fy": cam.fy, "cx": cam.cx,
             "cy": cam.cy, "position": list(cam.position),
+            "rotation": None if cam.rotation is None else [list(r) for r in cam.rotation],
             "labels": {str(k): v for k, v in obs.labels.items()},
-            "target_label": obs.target_label, "target_pixels_alone": obs.target_pixels_alone})
-
-    def _raw_image(self, topic: str, stamp: dict, pixels: np.ndarray, encoding: str) -> None:
-        """One foxglove.RawImage of a single-channel image already in its wire dtype."""
-        h, w = pixels.shape
-        self.write(topic, {"timestamp": stamp, "frame_id": "camera", "width": w, "height": h,
-                           "encoding": encoding, "step": pixels.itemsize * w,
-                           "data": _b64(pixels.tobytes())})
+            "target_label": None if obs.target_label is None else int(obs.target_label),
+            "target_pixels_alone": obs.target_pixels_alone})
 
     def belief(self, belief: Belief) -> None:
+        if self.config is not None:
+            ns = self._ns()
+            self._proto("/scene", foxglove.scene(self.config, belief, self._truth(), ns))
+            self._proto("/occupancy", foxglove.occupancy_grid(self.config, belief, ns))
         self.write("/belief", {
             "step": belief.step, "visibility": belief.visibility,
             "target_ratio": belief.target_ratio,
             "occupancy": {str(r): o.p1d.round(6).tolist() for r, o in belief.occupancy.items()},
             "history": {str(r): h.round(6).tolist() for r, h in belief.history.items()},
-            "objects": [{"id": o.id, "label": o.label, "shape": o.shape,
+            "objects": [{"id": o.id, "label": int(o.label), "shape": o.shape,
                          "support": o.support if not isinstance(o.support, int) else
                          belief.observation.labels.get(o.support, o.support),
-                         "columns": list(o.columns)} for o in belief.objects]})
+                         "columns": [int(c) for c in o.columns]} for o in belief.objects]})
 
     def step(self, record: dict) -> None:
         self.write("/step", record)
@@ -286,12 +348,27 @@ def _segments(plan: Any) -> list | None:
 # --- reading -------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class ChannelInfo:
+    """A channel as its file declares it: message encoding and schema."""
+
+    message_encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+
+
 @dataclass
 class Recording:
-    """A recording read back: messages per topic, in order; ``complete`` if it was closed."""
+    """A recording read back: messages per topic, in order, as dicts (a protobuf message as
+    its JSON mapping, bytes in base64); ``complete`` if it was closed. ``records`` keeps every
+    message as it was written (topic, log time, publish time, bytes) and ``channels`` each
+    topic's encoding and schema, for a faithful copy (:func:`write_recording`)."""
 
     messages: dict[str, list[dict]]
     complete: bool
+    records: list[tuple[str, int, int, bytes]] = field(default_factory=list)
+    channels: dict[str, ChannelInfo] = field(default_factory=dict)
 
     def topic(self, name: str) -> list[dict]:
         return self.messages.get(name, [])
@@ -321,43 +398,73 @@ def read_recording(path: str | Path) -> Recording:
         data = path.read_bytes()
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read: {exc.strerror}") from None
-    channels: dict[int, str] = {}
-    messages: dict[str, list[dict]] = {}
+    schemas: dict[int, Any] = {}
+    channels: dict[int, tuple[str, ChannelInfo, Any]] = {}
+    rec = Recording({}, False)
+    protobuf = DecoderFactory()
     complete = False
     try:
         for record in _records(data):
             kind = type(record).__name__
-            if kind == "Channel":
-                channels[record.id] = record.topic
+            if kind == "Schema":
+                schemas[record.id] = record
+            elif kind == "Channel":
+                schema = schemas.get(record.schema_id)
+                info = ChannelInfo(record.message_encoding, schema.name if schema else "",
+                                   schema.encoding if schema else "",
+                                   bytes(schema.data) if schema else b"")
+                decode = (protobuf.decoder_for(record.message_encoding, schema)
+                          if record.message_encoding == "protobuf" else None)
+                channels[record.id] = (record.topic, info, decode)
+                rec.channels[record.topic] = info
             elif kind == "Message" and record.channel_id in channels:
-                topic = channels[record.channel_id]
-                messages.setdefault(topic, []).append(json.loads(record.data))
+                topic, info, decode = channels[record.channel_id]
+                rec.messages.setdefault(topic, []).append(_decoded(record.data, info, decode))
+                rec.records.append((topic, record.log_time, record.publish_time,
+                                    bytes(record.data)))
             elif kind == "Footer":
                 complete = True
-    except (struct.error, ValueError, EOFError, json.JSONDecodeError):
+    except (struct.error, ValueError, EOFError, json.JSONDecodeError, DecodeError, McapError):
         pass  # a record cut short: everything before it is kept
-    if "/trial/start" not in messages:
+    if "/trial/start" not in rec.messages:
         raise RecordingError(f"{path}: not a staxbt recording (no /trial/start message)")
     # A killed trial's file ends in a provisional footer: complete only if the trial ended.
-    return Recording(messages, complete and "/trial/end" in messages)
+    rec.complete = complete and "/trial/end" in rec.messages
+    return rec
+
+
+def _decoded(data: bytes, info: ChannelInfo, decode: Any) -> dict:
+    if info.message_encoding == "json":
+        return json.loads(data)
+    if decode is None:
+        raise ValueError(f"no decoder for {info.message_encoding} messages")
+    return json_format.MessageToDict(decode(bytes(data)), preserving_proto_field_name=True,
+                                     always_print_fields_with_no_presence=True)
 
 
 def write_recording(rec: Recording, path: str | Path) -> int:
     """Write ``rec`` as a complete, chunked and indexed MCAP file; the number of messages.
 
-    Messages keep their topics, schemas and times (from each message's ``t``) and go out in
-    time order.
+    Every message is copied as it was written, on its channel with its encoding and schema
+    and its times, in log-time order.
     """
-    order = sorted(((m.get("t", 0.0), i, topic, m) for topic, ms in rec.messages.items()
-                    if topic in TOPICS for i, m in enumerate(ms)), key=lambda x: (x[0], x[1]))
+    order = sorted(enumerate(rec.records), key=lambda item: (item[1][1], item[0]))
     with Path(path).open("wb") as handle:
         writer = Writer(handle, compression=CompressionType.NONE, chunk_size=256 * 1024)
         writer.start(profile=PROFILE, library="staxbt")
-        channels = _register(writer)
-        for t, _, topic, message in order:
-            ns = int(float(t) * 1e9)
-            writer.add_message(channels[topic], log_time=ns, publish_time=ns,
-                               data=json.dumps(message, default=str).encode())
+        schema_ids: dict[tuple[str, str, bytes], int] = {}
+        channel_ids: dict[str, int] = {}
+        for topic, info in rec.channels.items():
+            key = (info.schema_name, info.schema_encoding, info.schema_data)
+            if key not in schema_ids:
+                schema_ids[key] = writer.register_schema(
+                    name=info.schema_name, encoding=info.schema_encoding,
+                    data=info.schema_data) if info.schema_name else 0
+            channel_ids[topic] = writer.register_channel(
+                topic=topic, message_encoding=info.message_encoding, schema_id=schema_ids[key])
+        for _, (topic, log_time, publish_time, data) in order:
+            writer.add_message(channel_ids[topic], log_time=log_time, publish_time=publish_time,
+                               data=data)
         writer.finish()
     return len(order)
 
@@ -366,13 +473,18 @@ def _register(writer: Writer) -> dict[str, int]:
     """Register every topic's schema and channel; topic -> channel id."""
     schemas: dict[str, int] = {}
     channels = {}
-    for topic, schema in TOPICS.items():
-        if schema not in schemas:
-            body = _IMAGE_SCHEMAS.get(schema, {"type": "object"})
-            schemas[schema] = writer.register_schema(
-                name=schema, encoding="jsonschema", data=json.dumps(body).encode())
-        channels[topic] = writer.register_channel(
-            topic=topic, message_encoding="json", schema_id=schemas[schema])
+    for topic, message_class in FOXGLOVE_TOPICS.items():
+        name = message_class.DESCRIPTOR.full_name
+        if name not in schemas:
+            schemas[name] = register_schema(writer, message_class)  # its FileDescriptorSet
+        channels[topic] = writer.register_channel(topic=topic, message_encoding="protobuf",
+                                                  schema_id=schemas[name])
+    for topic, name in JSON_TOPICS.items():
+        if name not in schemas:
+            schemas[name] = writer.register_schema(name=name, encoding="jsonschema",
+                                                   data=json.dumps(SCHEMAS[name]).encode())
+        channels[topic] = writer.register_channel(topic=topic, message_encoding="json",
+                                                  schema_id=schemas[name])
     return channels
 
 
@@ -385,9 +497,11 @@ def _records(data: bytes) -> Iterator[Any]:
 
 
 def decode_image(message: dict) -> np.ndarray:
-    """The pixels of a /camera/* message."""
+    """The pixels of a /camera/* image message (Foxglove's protobuf images as
+    :func:`read_recording` gives them, and the JSON ones of older recordings)."""
     raw = base64.b64decode(message["data"])
     if message.get("format") == "png":
         return np.asarray(Image.open(io.BytesIO(raw)))
     dtype = {"32FC1": "<f4", "16UC1": "<u2"}[message["encoding"]]
-    return np.frombuffer(raw, dtype=dtype).reshape(message["height"], message["width"])
+    return np.frombuffer(raw, dtype=dtype).reshape(int(message["height"]),
+                                                   int(message["width"]))

@@ -103,7 +103,7 @@ def run_tree_trial(robot: Robot, config: Config, scene: Scene, tree: str | Path 
     loaded = load_trial_tree(tree, context)
     threshold = config.episode.visibility_threshold
     _seed_blackboard({"steps": 0, "horizon": horizon, "threshold": threshold, "failure": ""})
-    recorder = Recorder(Path(record), loaded) if record else None
+    recorder = Recorder(Path(record), loaded, robot, config) if record else None
     if recorder:
         context.listeners.append(recorder.on_event)
         recorder.open({"scene": dumps(scene), "seed": seed, "robot": robot.name,
