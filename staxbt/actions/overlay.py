@@ -191,7 +191,10 @@ def belief_figure(belief: Belief, actions: Sequence[Action] = (),
     depth_ax = _place(figure, size, _MARGIN + pw + _GAP, top_px, pw, ph)
     _image(depth_ax, _tint(depth_to_rgb(obs.depth, near, far).astype(float), occ.p2d),
            "depth (near = bright), the same tint, the objects seen")
-    label_objects(depth_ax, obs.segmentation, {o.label: o.id for o in belief.objects})
+    names = {o.label: o.id for o in belief.objects}
+    if obs.target_label is not None:
+        names[obs.target_label] = "target"
+    label_objects(depth_ax, obs.segmentation, names)
     bars_y, bars_h = top_px + ph + 40, _BARS_PX - 90
     _bars(_place(figure, size, _MARGIN, bars_y, pw, bars_h), occ.p1d, P_COLOUR,
           f"P_t: this observation (target aspect ratio {belief.target_ratio:g})")
