@@ -11,13 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from jsonschema import Draft202012Validator
-from mcap.decoder import DecoderFactory as McapDecoderFactory
-from mcap.reader import make_reader
 from mcap.writer import Writer
-from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from PIL import Image
-from scipy.spatial.transform import Rotation
 
 from staxbt.bt import foxglove
 from staxbt.bt.recorder import (
@@ -30,62 +25,16 @@ from staxbt.bt.recorder import (
 from staxbt.bt.schemas import SCHEMAS
 from staxbt.bt.trial import run_tree_trial
 from staxbt.config import DEFAULT
+from staxbt.motion.tool import DEFAULT_TOOL
 from staxbt.perception.belief import perceive
 from staxbt.perception.occupancy import pose_grid
 from staxbt.robots.foss import FossRobot
 from staxbt.world.scene import Scene
 
+from foxglove_decode import decode_all, matrix, transforms
 from helpers import box, generated, make_state, target_at
 
 LAYOUT = Path(__file__).resolve().parent.parent / "foxglove" / "staxbt.json"
-
-
-class JsonSchemaDecoderFactory(McapDecoderFactory):
-    """Decodes a JSON channel by validating each message against the JSON Schema its file
-    stores (the schema must itself be valid draft 2020-12)."""
-
-    def decoder_for(self, message_encoding, schema):
-        if message_encoding != "json" or schema is None or schema.encoding != "jsonschema":
-            return None
-        body = json.loads(schema.data)
-        Draft202012Validator.check_schema(body)
-        validator = Draft202012Validator(body)
-
-        def decode(data: bytes) -> dict:
-            message = json.loads(data)
-            validator.validate(message)
-            return message
-
-        return decode
-
-
-def decode_all(path: Path) -> tuple[dict[str, list], dict[str, tuple[str, str, str]]]:
-    """Every message of every topic, decoded by the schema libraries; and per topic its
-    (message encoding, schema encoding, schema name)."""
-    messages: dict[str, list] = {}
-    channels = {}
-    with path.open("rb") as handle:
-        reader = make_reader(handle, decoder_factories=[ProtobufDecoderFactory(),
-                                                        JsonSchemaDecoderFactory()])
-        for schema, channel, _, decoded in reader.iter_decoded_messages():
-            messages.setdefault(channel.topic, []).append(decoded)
-            channels[channel.topic] = (channel.message_encoding, schema.encoding, schema.name)
-    with path.open("rb") as handle:
-        count = make_reader(handle).get_summary().statistics.message_count
-    assert sum(len(v) for v in messages.values()) == count  # every message, none skipped
-    return messages, channels
-
-
-def _matrix(t) -> np.ndarray:
-    pose = np.eye(4)
-    r = t.rotation
-    pose[:3, :3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
-    pose[:3, 3] = (t.translation.x, t.translation.y, t.translation.z)
-    return pose
-
-
-def _transforms(messages: dict) -> list:
-    return [t for m in messages["/tf"] for t in m.transforms]
 
 
 def _rgba(c) -> tuple:
@@ -191,10 +140,10 @@ def test_the_floor_grid_is_the_occupancy_distribution(foss_trial):
 def test_the_camera_is_where_it_was_and_calibrated(foss_trial):
     *_, first, messages, _, _ = foss_trial
     cam = first.observation.camera
-    camera_tf = [t for t in _transforms(messages) if t.child_frame_id == "camera"]
+    camera_tf = [t for t in transforms(messages) if t.child_frame_id == "camera"]
     assert len(camera_tf) == len(messages["/camera/rgb"])  # one per look
     assert camera_tf[0].parent_frame_id == "shelf"
-    assert np.allclose(_matrix(camera_tf[0]), cam.extrinsics, atol=1e-9)
+    assert np.allclose(matrix(camera_tf[0]), cam.extrinsics, atol=1e-9)
     calibration = messages["/camera/calibration"][0]
     assert (calibration.width, calibration.height) == (cam.width, cam.height)
     k = np.reshape(calibration.K, (3, 3))
@@ -204,7 +153,7 @@ def test_the_camera_is_where_it_was_and_calibrated(foss_trial):
     # A point seen by the camera lands where Foxglove's pinhole model puts it.
     point = np.array([0.05, -0.1, 0.12])
     u, v, _ = cam.project(point[None])
-    local = np.linalg.inv(_matrix(camera_tf[0])) @ [*point, 1.0]
+    local = np.linalg.inv(matrix(camera_tf[0])) @ [*point, 1.0]
     projected = k @ local[:3] / local[2]
     assert np.allclose(projected[:2], [u[0] - 0.5, v[0] - 0.5])
     frames = {m.frame_id for topic in ("/camera/rgb", "/camera/depth", "/camera/segmentation",
@@ -229,11 +178,11 @@ def test_the_images_decode_as_perception_saw_them(foss_trial):
 
 def test_the_tool_frame_follows_the_executed_move(foss_trial):
     _, robot, _, _, messages, _, _ = foss_trial
-    tools = [t for t in _transforms(messages) if t.child_frame_id == "tool"]
-    assert tools and np.allclose(_matrix(tools[-1]), robot.frames()["tool"])
+    tools = [t for t in transforms(messages) if t.child_frame_id == "tool"]
+    assert tools and np.allclose(matrix(tools[-1]), robot.frames()["tool"])
     action, outcome = next((a, o) for a, o in reversed(robot.history) if o.executed)
     assert outcome.status == "done"
-    assert np.allclose(_matrix(tools[-1])[:3, 3],
+    assert np.allclose(matrix(tools[-1])[:3, 3],
                        np.add(action.q, (action.dx, action.dy, action.dz)))
 
 
@@ -287,9 +236,9 @@ def test_on_sim_every_arm_link_has_its_transform(tmp_path):
     messages, _ = decode_all(path)
     last: dict[str, np.ndarray] = {}
     sent: dict[str, int] = {}
-    for t in _transforms(messages):
+    for t in transforms(messages):
         assert t.parent_frame_id == "shelf"
-        last[t.child_frame_id] = _matrix(t)
+        last[t.child_frame_id] = matrix(t)
         sent[t.child_frame_id] = sent.get(t.child_frame_id, 0) + 1
     assert set(last) == {*links, "tool", "camera"}
     assert sent["wrist_roll_link"] > 2  # the arm moved tick by tick, and was recorded so
@@ -299,6 +248,8 @@ def test_on_sim_every_arm_link_has_its_transform(tmp_path):
         assert np.allclose(last[name], fk[name], atol=1e-4), name
     assert np.allclose(last["tool"], robot.tool_pose(), atol=1e-4)
     assert np.allclose(last["tcp"][:3, 3], last["tool"][:3, 3], atol=5e-3)
+    in_gripper = np.linalg.inv(last["gripper_link"]) @ last["tcp"]  # the URDF's tool mount
+    assert np.allclose(in_gripper[:3, 3], DEFAULT_TOOL.tcp_in_gripper, atol=1e-5)
     scenes = messages["/scene"]
     truth = [e for e in scenes[-1].entities if e.id.startswith("truth/")]
     assert len(truth) == len(list(robot.true_state().all_objects()))
