@@ -6,6 +6,7 @@
     python -m staxbt.debug trial.mcap --export out/   # a PNG per step and an HTML page
     python -m staxbt.debug trial.mcap --replay        # run it again; are the ticks the same?
     python -m staxbt.debug trial.mcap --recover fixed.mcap  # a complete, indexed copy
+    python -m staxbt.debug trial.mcap --btlog trial.btlog   # for Groot2's log replay
 
 Statuses: ✔ success, ✘ failure, ⟳ running, ∅ halted (reset), · not ticked.
 """
@@ -22,6 +23,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from staxbt.actions.overlay import belief_overlay
+from staxbt.bt.btlog import BtlogError, from_recording, write_btlog
+from staxbt.bt.nodes import staxbt_registry
 from staxbt.bt.recorder import (
     Recording,
     RecordingError,
@@ -40,7 +43,7 @@ from staxbt.render.observation import Observation
 from staxbt.robots import make_robot
 from staxbt.world.scene import parse_scene
 
-register_bad_input(RecordingError)
+register_bad_input(RecordingError, BtlogError)
 SYMBOLS = {"SUCCESS": "✔", "FAILURE": "✘", "RUNNING": "⟳", "INVALID": "∅"}
 
 
@@ -312,6 +315,15 @@ def recover(rec: Recording, source: Path, out: Path) -> int:
     return 0
 
 
+def btlog(rec: Recording, out: Path) -> int:
+    """Write the trial as BT.CPP's FileLogger2 does (``.btlog``), for Groot2 to replay."""
+    xml, first_usec, changes = from_recording(rec.start, rec.ticks, staxbt_registry(None))
+    count = write_btlog(out, xml, first_usec, changes)
+    print(f"wrote {count} transitions of {len(rec.ticks)} ticks to {out} (Groot2: Log "
+          "Replay, open the file)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m staxbt.debug", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -323,6 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--replay", action="store_true", help="re-run and compare the ticks")
     group.add_argument("--recover", type=Path, metavar="OUT",
                        help="write a complete, indexed copy of a (crash-truncated) recording")
+    group.add_argument("--btlog", type=Path, metavar="OUT.btlog",
+                       help="write the trial in BT.CPP's FileLogger2 format, for Groot2")
     parser.add_argument("--width", type=int, metavar="COLUMNS",
                         help="--tick, --step: cut lines at this many characters (default: the "
                         "terminal's width, none into a pipe; 0: never)")
@@ -348,6 +362,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return replay(rec)
         if args.recover:
             return recover(rec, args.file, args.recover)
+        if args.btlog:
+            return btlog(rec, args.btlog)
         print(summary(rec))
         return 0
 

@@ -66,6 +66,7 @@ from mcap_protobuf.schema import register_schema
 from PIL import Image
 
 from staxbt.bt import foxglove
+from staxbt.bt.btlog import preorder
 from staxbt.bt.loader import LoadedTree
 from staxbt.bt.schemas import SCHEMAS
 from staxbt.bt.tailfile import CommittedFile
@@ -149,7 +150,8 @@ class _StatusVisitor(py_trees.visitors.VisitorBase):
         self.seen = {}
 
     def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
-        self.seen[behaviour.id] = (behaviour.status.value, behaviour.feedback_message)
+        self.seen[behaviour.id] = (behaviour.status.value, behaviour.feedback_message,
+                                   getattr(behaviour, "decided_by", None))
 
 
 @dataclass
@@ -167,6 +169,8 @@ class Recorder:
     _channels: dict[str, int] = field(default_factory=dict)
     _visitor: _StatusVisitor = field(default_factory=_StatusVisitor)
     _last: dict[str, Any] = field(default_factory=dict)
+    _order: list[py_trees.behaviour.Behaviour] = field(default_factory=list)  # BT.CPP uid order
+    _uids: dict[Any, int] = field(default_factory=dict)
     _frames: dict[str, np.ndarray] = field(default_factory=dict)  # as last sent on /tf
     _tick: int = 0
     _start: float = field(default_factory=time.perf_counter)
@@ -179,7 +183,9 @@ class Recorder:
         self._writer.start(profile=PROFILE, library="staxbt")
         self._channels = _register(self._writer)
         self.loaded.tree.visitors.append(self._visitor)
-        self.write("/trial/start", start)
+        self._order = preorder(self.loaded.root)
+        self._uids = {node.id: uid for uid, node in enumerate(self._order, 1)}
+        self.write("/trial/start", {"unix_time": time.time(), **start})
         self._robot_frames()
         if self.config is not None:
             self._proto("/scene", foxglove.scene(self.config, None, self._truth(), self._ns()))
@@ -232,12 +238,16 @@ class Recorder:
         """Record the tick that just ran (a post-tick handler of the tree)."""
         self._tick += 1
         nodes = []
+        # The order in which the nodes finished their ticks: with the tree's shape, the order
+        # of their transitions (btlog.py).
+        finished = {node_id: k for k, node_id in enumerate(self._visitor.seen)}
         for node in self.loaded.root.iterate():
             if node.id not in self._visitor.seen:
                 continue
-            status, feedback = self._visitor.seen[node.id]
+            status, feedback, decided_by = self._visitor.seen[node.id]
             source = self.loaded.source_of(node) if node.id in self.loaded.sources else None
-            nodes.append({"id": str(node.id), "name": node.name,
+            nodes.append({"id": str(node.id), "uid": self._uids[node.id],
+                          "order": finished[node.id], "pre": decided_by, "name": node.name,
                           "type": type(node).__name__, "status": status,
                           "feedback": feedback,
                           "line": source.line if source else None,
@@ -249,8 +259,12 @@ class Recorder:
             if self._last.get(key, object()) != text:
                 changes[key] = text
                 self._last[key] = text
+        # Every node's status once the tick is over (INVALID left out): with the statuses
+        # captured while it ran, the transitions a BT.CPP logger would have seen (btlog.py).
+        after = {str(self._uids[node.id]): node.status.value for node in self._order
+                 if node.status != py_trees.common.Status.INVALID}
         self.write("/bt/tick", {"root": tree.root.status.value, "nodes": nodes,
-                                "blackboard": changes})
+                                "after": after, "blackboard": changes})
         self._robot_frames()
         self._flush()
 

@@ -61,8 +61,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "ticks": _INT, "wall_s": _NUM, "interrupted": _BOOL, "fault": _STR}),
     "staxbt.Tick": _message("Each node's status in one tick", {
         "root": _STATUS, "nodes": {"type": "array", "items": _object({
-            "id": _STR, "name": _STR, "type": _STR, "status": _STATUS, "feedback": _STR,
-            "line": _OPT_INT, "path": _OPT_STR})},
+            "id": _STR, "uid": _INT, "order": _INT, "pre": _OPT_STR, "name": _STR,
+            "type": _STR, "status": _STATUS, "feedback": _STR, "line": _OPT_INT,
+            "path": _OPT_STR})},
+        "after": {"type": "object", "additionalProperties": _STATUS},
         "blackboard": {"type": "object", "additionalProperties": _ANY}}),
     "staxbt.CameraInfo": _message("The observation's camera and labels", {
         "width": _INT, "height": _INT, "fx": _NUM, "fy": _NUM, "cx": _NUM, "cy": _NUM,

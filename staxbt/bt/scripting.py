@@ -296,6 +296,8 @@ def attach_conditions(node: Behaviour, programs: Mapping[str, Program],
 
     def tick() -> Iterator[Behaviour]:
         decided = conditions.before(node)
+        # Which pre-condition decided this tick, for the recorder (BT.CPP skips tick()).
+        node.decided_by = None if decided is None else _which(conditions, decided)
         if decided is None:
             yield from own_tick()
             status: ChildStatus = SKIPPED if getattr(node, "skipped", False) else node.status
@@ -305,7 +307,7 @@ def attach_conditions(node: Behaviour, programs: Mapping[str, Program],
                 node.skipped = True
             else:
                 node.status = decided
-            node.feedback_message = f"{_which(conditions, decided)} decided {status.value}"
+            node.feedback_message = f"{node.decided_by} decided {status.value}"
             yield node
         if status in (SUCCESS, FAILURE):
             conditions.after(status)

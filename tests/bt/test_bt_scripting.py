@@ -50,7 +50,7 @@ def test_a_tree_gives_what_btcpp_gives(name, capsys):
     assert code == 0
     assert (report["status"], report["ticks"]) == (expected["status"], expected["ticks"])
     for key, value in expected.items():
-        if key in ("status", "ticks"):
+        if key in ("status", "ticks", "btlog"):  # the .btlog is tests/test_btlog.py's
             continue
         ours = report["blackboard"].get(key)
         if value is None or isinstance(value, str):
@@ -62,6 +62,7 @@ def test_a_tree_gives_what_btcpp_gives(name, capsys):
 def test_the_conformance_set_covers_scripting():
     texts = {path.name: path.read_text() for path in DATA.glob("*.xml")}
     assert len(EXPECTED) >= 15 and set(EXPECTED) == {name[:-4] for name in texts}
+    assert sum("<SubTree" in text for text in texts.values()) >= 2
     uses = " ".join(texts.values())
     for construct in ("<Script ", "<ScriptCondition", "<Precondition", "_skipIf", "_successIf",
                       "_failureIf", "_while", "_onSuccess", "_onFailure", "_onHalted", "_post"):
