@@ -20,6 +20,7 @@ import shutil
 import sys
 import tempfile
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from staxbt.actions.overlay import belief_overlay
@@ -157,6 +158,18 @@ def _config(rec: Recording) -> Config:
     return Config.from_dict(rec.start["config"], source="recording")
 
 
+def _perception_config(rec: Recording) -> Config:
+    """The trial's config for perceiving its recorded frames again. Those frames are the ones
+    perception used: with RGB-D segmentation their segmentation is already its own, its
+    labels the tracked ids, so it is taken as the simulator's would be, not segmented again
+    (segmenting a frame already drawn into the level view does not give the trial's objects)."""
+    config = _config(rec)
+    if config.perception.segmentation == "rgbd":
+        config = replace(config, perception=replace(config.perception,
+                                                    segmentation="simulator"))
+    return config
+
+
 def observations(rec: Recording) -> list[Observation]:
     """The recorded observations, rebuilt."""
     out = []
@@ -175,7 +188,7 @@ def observations(rec: Recording) -> list[Observation]:
 def export(rec: Recording, out: Path) -> int:
     """A PNG per step (the belief the step was chosen from, with its action) and index.html."""
     out.mkdir(parents=True, exist_ok=True)
-    config = _config(rec)
+    config = _perception_config(rec)
     obs = observations(rec)
     steps = rec.topic("/step")
     belief, pages = None, []

@@ -3,6 +3,8 @@ render, the result plots (behaviour, not pixels)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -13,7 +15,7 @@ from staxbt.actions.overlay import belief_figure, labelled
 from staxbt.bench import results_figure
 from staxbt.bt.recorder import read_recording
 from staxbt.bt.trial import run_tree_trial
-from staxbt.config import DEFAULT
+from staxbt.config import DEFAULT, Config
 from staxbt.debug import main as debug_main
 from staxbt.debug import own_feedback
 from staxbt.perception.belief import perceive
@@ -214,3 +216,23 @@ def test_many_policies_put_the_legend_beside_the_plots():
     policies = [f"darss#size={1 + i / 10}" for i in range(8)]
     figure = results_figure(_cells(policies, [6, 10]), policies, [6, 10])
     assert figure.legends and not figure.axes[0].get_legend()
+
+
+def test_export_of_a_head_camera_rgbd_trial_draws_the_trials_objects(tmp_path, monkeypatch,
+                                                                     capsys):
+    # The frames recorded are the ones perception used (segmented, drawn into the level view):
+    # the export takes their segmentation as it is instead of segmenting them again.
+    config = Config.load(Path(__file__).parent.parent / "configs" / "fetch_head.toml")
+    scene = generated(8, 1, 5)[0]
+    path = tmp_path / "head.mcap"
+    run_tree_trial(FossRobot(config, scene), config, scene, horizon=3, seed=scene.seed,
+                   record=path)
+    drawn = []
+    monkeypatch.setattr(debug, "belief_overlay",
+                        lambda belief, *a, **k: drawn.append(belief) or np.zeros((4, 4, 3),
+                                                                                 np.uint8))
+    assert debug_main([str(path), "--export", str(tmp_path / "x")]) == 0
+    recorded = read_recording(path).topic("/belief")
+    assert len(drawn) == len(recorded)
+    for belief, message in zip(drawn, recorded, strict=True):
+        assert sorted(o.id for o in belief.objects) == sorted(o["id"] for o in message["objects"])
