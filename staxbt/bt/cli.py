@@ -13,13 +13,14 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
 import py_trees
 
-from staxbt.bt.controls import TreeLogicError, was_skipped
-from staxbt.bt.loader import TreeLoadError, analyse_tree, load_tree
+from staxbt.bt.controls import TreeLogicError, halt, was_skipped
+from staxbt.bt.loader import LoadedTree, TreeLoadError, analyse_tree, load_tree
 from staxbt.bt.ports import PortError
 from staxbt.bt.registry import NodeRegistry, node_table_markdown, tree_nodes_model
 
@@ -102,26 +103,15 @@ def main_run(path: str | Path, builtin: NodeRegistry, domain: NodeRegistry, *,
     except TreeLoadError as error:
         print(_needs_robot(path, error, builtin, domain) or error, file=stderr)
         return USER_ERROR
-    ticks, status = 0, "IDLE"
+    progress = _Progress()
     try:
-        while ticks < max_ticks:
-            if ticks:
-                time.sleep(period)
-            loaded.tree.tick()
-            ticks += 1
-            status = ("SKIPPED" if was_skipped(loaded.root)
-                      else _BTCPP_STATUS[loaded.root.status.name])
-            if status != "RUNNING":
-                break
+        report = _tick_until_done(loaded, max_ticks, period, blackboard, progress)
     except (TreeLogicError, PortError) as error:
-        print(f"error at tick {ticks + 1}: {error}", file=stderr)
+        where = (f"halting after tick {progress.ticks}" if progress.halting
+                 else f"tick {progress.ticks + 1}")
+        print(f"error at {where}: {error}", file=stderr)
         return USER_ERROR
-    finally:
-        loaded.root.stop(py_trees.common.Status.INVALID)  # halt what still runs
-    report: dict[str, Any] = {"status": status, "ticks": ticks}
-    if blackboard:
-        report["blackboard"] = {key.lstrip("/"): value for key, value
-                                in sorted(py_trees.blackboard.Blackboard.storage.items())}
+    status, ticks = report["status"], report["ticks"]
     if as_json:
         print(json.dumps(report, default=str), file=stdout)
     else:
@@ -130,6 +120,33 @@ def main_run(path: str | Path, builtin: NodeRegistry, domain: NodeRegistry, *,
         for key, value in report.get("blackboard", {}).items():
             print(f"  {key} = {value!r}", file=stdout)
     return OK
+
+
+@dataclass
+class _Progress:
+    ticks: int = 0
+    halting: bool = False
+
+
+def _tick_until_done(loaded: LoadedTree, max_ticks: int, period: float, blackboard: bool,
+                     progress: _Progress) -> dict[str, Any]:
+    status = "IDLE"
+    while progress.ticks < max_ticks:
+        if progress.ticks:
+            time.sleep(period)
+        loaded.tree.tick()
+        progress.ticks += 1
+        status = ("SKIPPED" if was_skipped(loaded.root)
+                  else _BTCPP_STATUS[loaded.root.status.name])
+        if status != "RUNNING":
+            break
+    report: dict[str, Any] = {"status": status, "ticks": progress.ticks}
+    if blackboard:  # as the last tick left it, before the halt below runs _onHalted
+        report["blackboard"] = {key.lstrip("/"): value for key, value
+                                in sorted(py_trees.blackboard.Blackboard.storage.items())}
+    progress.halting = True
+    halt(loaded.root)  # what still runs, as BT.CPP's haltTree (its _onHalted included)
+    return report
 
 
 def _needs_robot(path: str | Path, error: TreeLoadError, builtin: NodeRegistry,

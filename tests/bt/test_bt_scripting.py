@@ -279,3 +279,14 @@ def test_script_errors_in_subtree_literals_are_found_at_load():
     with pytest.raises(TreeLoadError, match=r'<SubTree> _skipIf="\(\(": script error at '
                                             "column 3"):
         load_tree(xml, builtin_registry())
+
+
+def test_run_halts_what_still_runs_and_reports_a_failing_on_halted(tmp_path, capsys):
+    tree = tmp_path / "halt.xml"
+    tree.write_text('<root BTCPP_format="4">\n<BehaviorTree ID="M">\n'
+                    '<RetryUntilSuccessful num_attempts="-1" _onHalted="missing += 1">\n'
+                    "  <AlwaysFailure/>\n</RetryUntilSuccessful>\n</BehaviorTree>\n</root>\n")
+    assert trees_main(["run", str(tree), "--max-ticks", "2", "--period", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error at halting after tick 2: {tree}:3: _onHalted \"missing += "
+                          "1\": The blackboard entry [missing] doesn't exist")
