@@ -157,9 +157,10 @@ def test_a_saved_level_frame_is_perceived_as_the_frame_in_memory(tmp_path):
     rgb = _write_rgb(tmp_path / "rgb.png", obs.rgb)
     np.save(tmp_path / "depth.npy", obs.depth)
     _write_mm(tmp_path / "depth.png", obs.depth)
+    # OpenCV's principal point: staxbt's less half a pixel (pixel centres at whole numbers).
     intrinsics = _write(tmp_path / "i.json", {"width": camera.width, "height": camera.height,
                                               "fx": camera.fx, "fy": camera.fy,
-                                              "cx": camera.cx, "cy": camera.cy})
+                                              "cx": camera.cx - 0.5, "cy": camera.cy - 0.5})
     pose = _write(tmp_path / "p.json", {"position": list(camera.position), "tilt": 0.0})
     loaded = load_frame(rgb, tmp_path / "depth.npy", intrinsics, pose, 0.001)
     assert loaded.camera == camera and loaded.camera.level

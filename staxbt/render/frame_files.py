@@ -11,7 +11,9 @@
 - **Intrinsics** (JSON, TOML or YAML) of the colour camera at the saved size: ``width, height,
   fx, fy, cx, cy`` (``ppx, ppy``: librealsense's names for cx, cy), or a ROS CameraInfo's
   ``width, height, K`` (``k`` in ROS 2), or the ROS camera_calibration YAML's ``image_width,
-  image_height, camera_matrix: {data}``. Distortion is not modelled: give rectified images.
+  image_height, camera_matrix: {data}``, all with OpenCV's convention (the centre of pixel
+  (u, v) at (u, v); staxbt adds half a pixel to cx and cy). Distortion is not modelled: give
+  rectified images.
 - **Camera pose** (JSON, TOML or YAML): T_shelf_camera, the camera's optical frame (x right,
   y down, z forward) in the shelf frame (origin at the centre of the shelf floor, +y out of the
   opening, +z up): ``position: [x, y, z]`` metres and one of ``quaternion: [x, y, z, w]``
@@ -79,7 +81,9 @@ def load_frame(rgb_path: str | Path, depth_path: str | Path, intrinsics_path: st
                          f"the images' {width}x{height}; give the calibration of the colour "
                          "camera at the size you saved")
     position, rotation = load_pose(pose_path)
-    camera = Camera(width, height, fx, fy, cx, cy, position, rotation)
+    # Every form read puts pixel centres at whole coordinates (OpenCV, ROS, librealsense);
+    # staxbt puts them at half ones: the principal point gains half a pixel.
+    camera = Camera(width, height, fx, fy, cx + 0.5, cy + 0.5, position, rotation)
     problem = opening_problem(camera, shelf)
     if problem:
         raise FrameError(f"camera pose {pose_path}: {problem} ({_POSE_FRAME})")

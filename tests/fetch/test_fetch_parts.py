@@ -155,9 +155,10 @@ def test_frames_decode_decimate_and_keep_the_rays():
     assert np.array_equal(obs.rgb, rgb[::2, ::2])
     assert obs.depth.dtype == np.uint16  # 16UC1 millimetres, as perception reads them
     assert obs.depth[0, 0] == 0 and obs.depth[5, 5] == 1234
-    # The decimated pixel (j, i) looks along the same ray as the original pixel (2j, 2i).
+    # The decimated pixel (j, i) looks along the same ray as the original pixel (2j, 2i),
+    # whose centre ROS's K (OpenCV's convention) puts at (2j, 2i).
     u, v = 37, 91
-    orig = np.array([(2 * u + 0.5 - 320.0) / 554.0, (2 * v + 0.5 - 240.0) / 554.0])
+    orig = np.array([(2 * u - 320.0) / 554.0, (2 * v - 240.0) / 554.0])
     new = np.array([(u + 0.5 - obs.camera.cx) / obs.camera.fx,
                     (v + 0.5 - obs.camera.cy) / obs.camera.fy])
     assert np.allclose(orig, new)

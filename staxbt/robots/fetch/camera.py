@@ -77,14 +77,16 @@ def decode_depth(msg: dict, topic: str = "depth") -> np.ndarray:
 
 def intrinsics(info: dict, topic: str = "camera_info") -> tuple[int, int, float, float,
                                                                   float, float]:
-    """(width, height, fx, fy, cx, cy) of a CameraInfo (its K matrix)."""
+    """(width, height, fx, fy, cx, cy) of a CameraInfo (its K matrix), the principal point in
+    staxbt's convention: ROS (as OpenCV) puts pixel centres at whole coordinates, staxbt at
+    half ones (:mod:`staxbt.render.camera`), so K's cx and cy gain half a pixel."""
     k = info.get("K") or info.get("k")
     if not isinstance(k, list) or len(k) != 9:
         raise FrameError(f"{topic}: K: expected 9 numbers, got {k!r}")
     fx, fy, cx, cy = (float(k[0]), float(k[4]), float(k[2]), float(k[5]))
     if fx <= 0 or fy <= 0:
         raise FrameError(f"{topic}: K: focal lengths must be positive, got {fx}, {fy}")
-    return int(info.get("width", 0)), int(info.get("height", 0)), fx, fy, cx, cy
+    return int(info.get("width", 0)), int(info.get("height", 0)), fx, fy, cx + 0.5, cy + 0.5
 
 
 def observation(rgb: dict, depth: dict, info: dict, shelf_camera: np.ndarray,

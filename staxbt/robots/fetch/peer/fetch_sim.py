@@ -97,7 +97,8 @@ PERIODS = {"joint_states": 0.01, "tf": 0.02, "odom": 0.02, "robot_state": 0.1,
 
 @dataclass(frozen=True)
 class CameraModel:
-    """The head camera's intrinsics (a Carmine 1.09 at 640x480, about 58 degrees wide)."""
+    """The head camera's intrinsics (a Carmine 1.09 at 640x480, about 58 degrees wide), as its
+    CameraInfo's K gives them: ROS's convention, pixel centres at whole coordinates."""
 
     width: int = 640
     height: int = 480
@@ -597,8 +598,9 @@ class FetchSim:
     def _publish_camera(self, pose: np.ndarray, state, now: float) -> None:
         """One matched rgb8 / 16UC1 (mm) / camera_info set, drawn off the physics lock."""
         m = self.camera_model
-        camera = Camera(m.width, m.height, m.fx, m.fy, m.cx, m.cy, tuple(pose[:3, 3]),
-                        tuple(map(tuple, pose[:3, :3])))
+        # staxbt's Camera puts pixel centres at half coordinates: K's principal point + 0.5.
+        camera = Camera(m.width, m.height, m.fx, m.fy, m.cx + 0.5, m.cy + 0.5,
+                        tuple(pose[:3, 3]), tuple(map(tuple, pose[:3, :3])))
         seed = int(np.random.SeedSequence([self._seed, self._looks]).generate_state(1)[0])
         sensor = Sensor(self._sensor_config, seed)
         frame = sensor.apply(observe_state(state, camera))
