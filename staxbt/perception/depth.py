@@ -154,6 +154,9 @@ def _restore_segment(rows: np.ndarray, cols: np.ndarray, d: np.ndarray, inner: n
     return depth, shape, sure
 
 
+_SPREAD = np.arange(15, dtype=np.float64)
+
+
 def _top_height(r: np.ndarray, d: np.ndarray, lower: np.ndarray, sigma: np.ndarray,
                 cam: Camera) -> float | None:
     """The top face's height, or None when no top face is in view (a consensus fit).
@@ -170,7 +173,12 @@ def _top_height(r: np.ndarray, d: np.ndarray, lower: np.ndarray, sigma: np.ndarr
     if behind.sum() < 3:
         return None
     heights = np.sort(z_all[behind])
-    proposals = np.unique(np.round(heights[np.linspace(0, len(heights) - 1, 15).astype(int)], 4))
+    # np.linspace's 15 indices (i * step, the last exactly the end) and np.unique of the 15
+    # sorted values (rounding keeps their order), each without its overhead.
+    at = _SPREAD * ((len(heights) - 1) / 14)
+    at[-1] = len(heights) - 1
+    picked = np.round(heights[at.astype(int)], 4)
+    proposals = picked[np.concatenate(([True], picked[1:] != picked[:-1]))]
     tol = 2.5 * sigma + 1e-3
     # Only pixels some proposal would put on the top face can tell the proposals apart.
     with np.errstate(divide="ignore"):

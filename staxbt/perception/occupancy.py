@@ -256,7 +256,7 @@ class OccupancyModel:
         # Flat gathers from precomputed indices: the same test as _seen_entries, for all.
         seen = view.suffix_max.ravel()[front] > self._d_in_eps
         seen |= has_top & (view.below[ratio].ravel()[top0] <= b["top1"])
-        bad = np.bincount(e.pose, weights=seen, minlength=n_poses).astype(np.int64)
+        bad = self._per_pose(seen)
         if footprints is None:
             footprints = [self._footprint_hits(self._gx, self._gy, p) for p in obstacles]
         h = self.heights[ratio]
@@ -265,9 +265,26 @@ class OccupancyModel:
         explains = (self._explains(b, view.target_mask, n_poses) if view.target_mask is not None
                     else np.ones(n_poses, bool))
         possible = (bad == 0) & (hits == 0) & explains
-        columns = np.bincount(e.col, weights=self._rows[ratio] * possible[e.pose],
+        # Only the possible poses' entries: the same additions in the same order as weighting
+        # every entry by possible (a sum gains nothing from +0.0), on a fraction of them.
+        mine = self._entries_of(np.flatnonzero(possible))
+        columns = np.bincount(e.col[mine], weights=self._rows[ratio][mine],
                               minlength=self.camera.width)
         return Tables(ratio, seen, bad, hits, explains, columns)
+
+    def _per_pose(self, flags: np.ndarray) -> np.ndarray:
+        """How many of each pose's entries are set (entries are sorted by pose)."""
+        counts = np.empty(len(flags) + 1, np.int32)  # int32: a tenth of an int64 cumsum's time
+        counts[0] = 0
+        np.cumsum(flags, dtype=np.int32, out=counts[1:])
+        return (counts[self._pose_start[1:]] - counts[self._pose_start[:-1]]).astype(np.int64)
+
+    def _entries_of(self, poses: np.ndarray) -> np.ndarray:
+        """The indices of these poses' entries, pose by pose, in entry order."""
+        starts = self._pose_start[poses]
+        lengths = self._pose_start[poses + 1] - starts
+        offsets = np.cumsum(lengths) - lengths
+        return np.repeat(starts - offsets, lengths) + np.arange(int(lengths.sum()))
 
     def changed_view(self, parent: DepthView, depth: np.ndarray, cols: np.ndarray) -> DepthView:
         """The tables of ``depth`` in columns ``cols``, where it differs from ``parent``'s.

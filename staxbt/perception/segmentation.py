@@ -138,18 +138,24 @@ def _pairs(image: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
     return image[:-1], image[1:]
 
 
+def _along(image: np.ndarray, axis: int, start: int, stop: int) -> np.ndarray:
+    """``image``'s rows (axis 0) or columns (axis 1) start..stop-1, as a view."""
+    return image[start:stop] if axis == 0 else image[:, start:stop]
+
+
 def _continuous(z: np.ndarray, valid: np.ndarray, sigma: np.ndarray, axis: int) -> np.ndarray:
     """No depth jump between neighbours p, q, or one that the slope beyond p or q explains
     (linear extrapolation from p's other neighbour or from q's)."""
     filled = np.where(valid, z, np.nan)
     n = z.shape[axis]
-    take = lambda k0, k1: np.take(filled, np.arange(k0, n + k1), axis=axis)  # noqa: E731
-    zp, zq = take(0, -1), take(1, 0)
-    tol = np.maximum(JUMP, 6.0 * np.take(sigma, np.arange(0, n - 1), axis=axis))
+    zp, zq = _along(filled, axis, 0, n - 1), _along(filled, axis, 1, n)
+    tol = np.maximum(JUMP, 6.0 * _along(sigma, axis, 0, n - 1))
     with np.errstate(invalid="ignore"):
         jump = np.abs(zq - zp) > tol
-        before = np.concatenate([np.take(filled, [0], axis=axis), take(0, -2)], axis=axis)
-        after = np.concatenate([take(2, 0), np.take(filled, [n - 1], axis=axis)], axis=axis)
+        before = np.concatenate([_along(filled, axis, 0, 1), _along(filled, axis, 0, n - 2)],
+                                axis=axis)
+        after = np.concatenate([_along(filled, axis, 2, n), _along(filled, axis, n - 1, n)],
+                               axis=axis)
         from_p = np.abs(zq - (2 * zp - before)) <= tol
         from_q = np.abs(zp - (2 * zq - after)) <= tol
     # Where depth is missing on either side, colour alone decides.
