@@ -54,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     model.add_argument("--out", type=Path, help="file to write (default: standard output)")
     sub.add_parser("table", help="print the Markdown table of the staxbt nodes")
     run = sub.add_parser("run", help="tick a tree of built-in nodes, with no robot")
-    run.add_argument("file", type=Path)
+    run.add_argument("file", type=Path, help="a BehaviorTree.CPP v4 XML file of built-in nodes")
     run.add_argument("--max-ticks", type=_positive, default=100,
                      help="stop after this many ticks (default 100)")
     run.add_argument("--period", type=_seconds, default=0.01,
