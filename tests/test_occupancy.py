@@ -103,3 +103,21 @@ def test_distribution_shapes_and_normalisation():
         sizes = MODEL.silhouette_pixels(ratio)[occ.possible.ravel()]
         expected = sizes.mean() if len(sizes) else 0.0  # the expected target pixel count
         assert occ.p2d.sum() == pytest.approx(expected)
+
+
+def test_a_view_with_no_possible_pose_updates_like_any_other():
+    # Depth far beyond the shelf everywhere: every pose would be seen, none is possible; the
+    # column counts are still real numbers, so an incremental update (MCTSSS, REVEAL) adds to
+    # them when a wall appears.
+    wall = box("wall", (0.3, 0.04, 0.2), (0.0, 0.18, 0.0))
+    with_wall = observe(make_state([wall], target=target_at(0.0, 0.0))).depth
+    through = np.full_like(with_wall, 50.0)
+    parent = MODEL.tables(1.0, MODEL.view(through), [])
+    assert not parent.possible.any()
+    assert parent.columns.dtype == np.float64 and not parent.columns.any()
+    depth, cols = with_wall, np.arange(CAMERA.width)  # the whole frame changed
+    updated = MODEL.updated(parent, MODEL.view(depth), cols, None, wall.prism)
+    fresh = MODEL.tables(1.0, MODEL.view(depth), [wall.prism])
+    assert updated.possible.any()
+    assert np.array_equal(updated.possible, fresh.possible)
+    assert np.array_equal(updated.columns, fresh.columns)

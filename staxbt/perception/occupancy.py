@@ -268,8 +268,9 @@ class OccupancyModel:
         # Only the possible poses' entries: the same additions in the same order as weighting
         # every entry by possible (a sum gains nothing from +0.0), on a fraction of them.
         mine = self._entries_of(np.flatnonzero(possible))
+        # float64 also when no pose is possible: bincount of nothing is an int array.
         columns = np.bincount(e.col[mine], weights=self._rows[ratio][mine],
-                              minlength=self.camera.width)
+                              minlength=self.camera.width).astype(np.float64, copy=False)
         return Tables(ratio, seen, bad, hits, explains, columns)
 
     def _per_pose(self, flags: np.ndarray) -> np.ndarray:
