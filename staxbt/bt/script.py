@@ -35,7 +35,7 @@ import operator
 import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 from typing import Any
 
 from lark import Lark, Token, Tree
@@ -258,8 +258,6 @@ def _to_int(value: Value) -> int:
 
 def _to_bool(value: Value) -> bool:
     """BT.CPP ``Any::cast<bool>`` of a number: only 0 and 1 are booleans."""
-    if isinstance(value, str):
-        return bool(_string_to_double(value, {}))
     if _is_number(value) and value in (0, 1):
         return bool(value)
     raise ScriptRuntimeError("Logic operators are not allowed if one of the operands is not "
@@ -357,10 +355,6 @@ class Program:
         """The script's result as a condition (BT.CPP's ``.cast<bool>()``)."""
         return _condition(self.run(env), env)
 
-    def names(self) -> set[str]:
-        """The blackboard names the script reads or writes (not the enums)."""
-        return {str(t) for s in self.statements for t in s.scan_values(
-            lambda v: isinstance(v, Token) and v.type == "NAME")}
 
 
 def _condition(value: Value, env: Environment) -> bool:
@@ -371,8 +365,10 @@ def _condition(value: Value, env: Environment) -> bool:
     return _to_bool(value)
 
 
+@lru_cache(maxsize=1024)
 def parse_script(text: str) -> Program:
-    """Parse a script; raises :class:`ScriptSyntaxError` with its column."""
+    """Parse a script; raises :class:`ScriptSyntaxError` with its column. Cached: the loader
+    checks a script, then builds its node, from the same text."""
     if not text.strip():
         raise ScriptSyntaxError("the script is empty", 1)
     try:
@@ -528,25 +524,22 @@ def _converted(name: str, value: Value, current: Value, env: Environment) -> Val
         return value
     if isinstance(value, str) and not isinstance(current, str):
         if _is_number(current):
-            return _copy_number(_string_to_double(value, env.enums), current, name)
+            return _copy_number(_string_to_double(value, env.enums), current)
         raise ScriptRuntimeError(f"Error assigning a value to entry [{name}]: the right "
                                  f"operand is a string, can't convert to "
                                  f"{type(current).__name__}")
     if type(value) is type(current) or (isinstance(value, str) and isinstance(current, str)):
         return value
     if _is_number(value) and _is_number(current):
-        return _copy_number(value, current, name)
+        return _copy_number(value, current)
     raise ScriptRuntimeError(f"Error assigning a value to entry [{name}] with type "
                              f"[{type(current).__name__}]: the right operand has type "
                              f"[{type(value).__name__}] and can't be converted")
 
 
-def _copy_number(value: Value, current: Value, _name: str) -> Value:
-    if isinstance(current, float):
-        return float(value)
-    if isinstance(current, bool):
-        return _to_int(value)  # BT.CPP keeps a bool as int64
-    return _to_int(value)
+def _copy_number(value: Value, current: Value) -> Value:
+    # An int entry (a bool is one: BT.CPP keeps it as int64) takes only whole numbers.
+    return float(value) if isinstance(current, float) else _to_int(value)
 
 
 _EVALUATORS: dict[str, Callable[[Any, Environment], Value]] = {

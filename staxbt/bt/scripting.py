@@ -50,6 +50,7 @@ from staxbt.bt.controls import (
     describe,
     halt,
     tick_child,
+    was_skipped,
 )
 from staxbt.bt.decorators import Clock, DecoratorNode
 from staxbt.bt.ports import KeyRef, NodeKind, PortBehaviour, PortValueError, input_port
@@ -67,6 +68,8 @@ POST_CONDITIONS = ("_onSuccess", "_onFailure", "_post", "_onHalted")
 CONDITION_ATTRIBUTES = frozenset(PRE_CONDITIONS + POST_CONDITIONS)
 _STATUS_NAMES = {"SUCCESS": SUCCESS, "FAILURE": FAILURE, "RUNNING": RUNNING,
                  "SKIPPED": SKIPPED}
+# What a true pre-condition returns instead of the tick (a false _while: SKIPPED).
+_DECIDES = {"_failureIf": FAILURE, "_successIf": SUCCESS, "_skipIf": SKIPPED}
 
 
 class TreeScriptError(TreeLogicError):
@@ -83,15 +86,15 @@ class ScriptScope:
 
     def run(self, program: Program, what: str) -> Any:
         """Run ``program`` on the blackboard; a failure is a :class:`TreeScriptError`."""
-        try:
-            return program.run(self._environment())
-        except ScriptRuntimeError as error:
-            raise TreeScriptError(f"{self.where}: {what} \"{program.text}\": {error}") from None
+        return self._guarded(program, what, program.run)
 
     def test(self, program: Program, what: str) -> bool:
         """Run ``program`` and read its value as a condition."""
+        return self._guarded(program, what, program.test)
+
+    def _guarded(self, program: Program, what: str, call: Callable[[Environment], Any]) -> Any:
         try:
-            return program.test(self._environment())
+            return call(self._environment())
         except ScriptRuntimeError as error:
             raise TreeScriptError(f"{self.where}: {what} \"{program.text}\": {error}") from None
 
@@ -255,8 +258,9 @@ class _Conditions:
     programs: Mapping[str, Program]
     scope: ScriptScope
 
-    def before(self, node: Behaviour) -> ChildStatus | None:
-        """BT.CPP ``checkPreConditions``: the status that replaces the tick, or None."""
+    def before(self, node: Behaviour) -> tuple[ChildStatus, str] | None:
+        """BT.CPP ``checkPreConditions``: the status that replaces the tick and the attribute
+        that decided it, or None."""
         for attribute in PRE_CONDITIONS:
             program = self.programs.get(attribute)
             if program is None:
@@ -264,14 +268,13 @@ class _Conditions:
             if node.status == INVALID:
                 truth = self.scope.test(program, attribute)
                 if truth and attribute != "_while":
-                    return {"_failureIf": FAILURE, "_successIf": SUCCESS,
-                            "_skipIf": SKIPPED}[attribute]
+                    return _DECIDES[attribute], attribute
                 if not truth and attribute == "_while":
-                    return SKIPPED
+                    return SKIPPED, attribute
             elif (node.status == RUNNING and attribute == "_while"
                   and not self.scope.test(program, attribute)):
                 halt(node)
-                return SKIPPED
+                return SKIPPED, attribute
         return None
 
     def after(self, status: Status) -> None:
@@ -297,16 +300,16 @@ def attach_conditions(node: Behaviour, programs: Mapping[str, Program],
     def tick() -> Iterator[Behaviour]:
         decided = conditions.before(node)
         # Which pre-condition decided this tick, for the recorder (BT.CPP skips tick()).
-        node.decided_by = None if decided is None else _which(conditions, decided)
+        node.decided_by = None if decided is None else decided[1]
         if decided is None:
             yield from own_tick()
-            status: ChildStatus = SKIPPED if getattr(node, "skipped", False) else node.status
+            status: ChildStatus = SKIPPED if was_skipped(node) else node.status
         else:
-            status = decided
-            if decided is SKIPPED:
+            status = decided[0]
+            if status is SKIPPED:
                 node.skipped = True
             else:
-                node.status = decided
+                node.status = status
             node.feedback_message = f"{node.decided_by} decided {status.value}"
             yield node
         if status in (SUCCESS, FAILURE):
@@ -315,10 +318,3 @@ def attach_conditions(node: Behaviour, programs: Mapping[str, Program],
     node.tick = tick  # the instance's tick: parents and the tree call node.tick()
     node.on_halted = conditions.halted
 
-
-def _which(conditions: _Conditions, status: ChildStatus) -> str:
-    for attribute, result in (("_failureIf", FAILURE), ("_successIf", SUCCESS),
-                              ("_skipIf", SKIPPED), ("_while", SKIPPED)):
-        if attribute in conditions.programs and result is status:
-            return attribute
-    return "a pre-condition"
