@@ -37,7 +37,7 @@ from py_trees.behaviour import Behaviour
 
 from staxbt.bt.loader import XmlElement, load_tree, parse_xml
 from staxbt.bt.ports import RESERVED_ATTRIBUTES, PortDirection
-from staxbt.bt.registry import NodeRegistry, groot_type
+from staxbt.bt.registry import NodeRegistry, add_model_element
 from staxbt.bt.scripting import CONDITION_ATTRIBUTES
 
 MAGIC = b"BTCPP4-FileLogger2"
@@ -264,14 +264,7 @@ def btcpp_xml(tree_xml: str, registry: NodeRegistry,
 def _models(registry: NodeRegistry, names: Iterable[str]) -> ET.Element:
     models = ET.Element("TreeNodesModel")
     for name in names:
-        model = registry.get(name)
-        element = ET.SubElement(models, model.kind.value, {"ID": model.name})
-        for port in model.ports:
-            attributes = {"name": port.name, "type": groot_type(port)}
-            if port.default_text() is not None:
-                attributes["default"] = port.default_text()
-            port_element = ET.SubElement(element, f"{port.direction.value}_port", attributes)
-            port_element.text = port.description or None
+        add_model_element(models, registry.get(name))
     return models
 
 

@@ -331,6 +331,22 @@ def groot_type(port: Port) -> str:
     return _GROOT_TYPES.get(port.type, port.type)
 
 
+def add_model_element(models: ET.Element, model: NodeModel) -> ET.Element:
+    """One node's entry of a ``<TreeNodesModel>`` (BT.CPP's ``addNodeModelToXML``): its ports
+    with type, default and description, and its description as metadata."""
+    element = ET.SubElement(models, model.kind.value, {"ID": model.name})
+    for port in model.ports:
+        attributes = {"name": port.name, "type": groot_type(port)}
+        default = port.default_text()
+        if default is not None:
+            attributes["default"] = default
+        port_element = ET.SubElement(element, f"{port.direction.value}_port", attributes)
+        port_element.text = port.description or None
+    metadata = ET.SubElement(element, "MetadataFields")
+    ET.SubElement(metadata, "Metadata", {"description": model.description})
+    return element
+
+
 def tree_nodes_model(registry: NodeRegistry, *, include_builtin: bool = False) -> str:
     """The Groot2 ``<TreeNodesModel>`` document for the registered nodes.
 
@@ -342,16 +358,7 @@ def tree_nodes_model(registry: NodeRegistry, *, include_builtin: bool = False) -
     root = ET.Element("root", {"BTCPP_format": "4"})
     model_root = ET.SubElement(root, "TreeNodesModel")
     for model in _selected(registry, include_builtin):
-        element = ET.SubElement(model_root, model.kind.value, {"ID": model.name})
-        for port in model.ports:
-            attributes = {"name": port.name, "type": groot_type(port)}
-            default = port.default_text()
-            if default is not None:
-                attributes["default"] = default
-            port_element = ET.SubElement(element, f"{port.direction.value}_port", attributes)
-            port_element.text = port.description or None
-        metadata = ET.SubElement(element, "MetadataFields")
-        ET.SubElement(metadata, "Metadata", {"description": model.description})
+        add_model_element(model_root, model)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
 
