@@ -20,7 +20,7 @@ from typing import Any, TextIO
 import py_trees
 
 from staxbt.bt.controls import TreeLogicError, halt, was_skipped
-from staxbt.bt.loader import LoadedTree, TreeLoadError, analyse_tree, load_tree
+from staxbt.bt.loader import LoadedTree, NodeSource, TreeLoadError, analyse_tree, load_tree
 from staxbt.bt.ports import PortError
 from staxbt.bt.registry import NodeRegistry, node_table_markdown, tree_nodes_model
 
@@ -91,17 +91,24 @@ def main_run(path: str | Path, builtin: NodeRegistry, domain: NodeRegistry, *,
     """Tick a tree of built-in nodes with no robot, one tick as BT.CPP's ``tickExactlyOnce()``,
     until it stops RUNNING or ``max_ticks``; print the root's status and the tick count.
 
-    ``domain`` (the staxbt nodes) only words the error for a tree that needs a robot. Between
-    two RUNNING ticks it waits ``period`` seconds, as BT.CPP's ``tickWhileRunning`` sleeps, so
-    Sleep, Delay and Timeout see time pass.
+    The tree loads with ``domain`` (the staxbt nodes too), so a tree that uses one is refused
+    with its line: those need a robot. Between two RUNNING ticks it waits ``period`` seconds,
+    as BT.CPP's ``tickWhileRunning`` sleeps, so Sleep, Delay and Timeout see time pass.
     """
     stdout = stdout or sys.stdout
     stderr = stderr or sys.stderr
     py_trees.blackboard.Blackboard.clear()
     try:
-        loaded = load_tree(path, builtin)
+        loaded = load_tree(path, domain)
     except TreeLoadError as error:
-        print(_needs_robot(path, error, builtin, domain) or error, file=stderr)
+        print(error, file=stderr)
+        return USER_ERROR
+    needs_robot = _robot_nodes(loaded, builtin)
+    if needs_robot:
+        first = needs_robot[0]
+        print(f"{first.file}:{first.line}: <{first.node_type}> is a staxbt node, which needs a "
+              f"robot — 'trees run' ticks built-in nodes only; run the trial with python -m "
+              f"staxbt.run --tree {path}", file=stderr)
         return USER_ERROR
     progress = _Progress()
     try:
@@ -149,14 +156,8 @@ def _tick_until_done(loaded: LoadedTree, max_ticks: int, period: float, blackboa
     return report
 
 
-def _needs_robot(path: str | Path, error: TreeLoadError, builtin: NodeRegistry,
-                 domain: NodeRegistry) -> str | None:
-    """A clearer message when the only trouble is a staxbt node, which needs a robot."""
-    if not error.problem.startswith("unknown node type <"):
-        return None
-    name = error.problem.removeprefix("unknown node type <").rstrip(">")
-    if name not in domain or name in builtin:
-        return None
-    return (f"{error.file}:{error.line}: <{name}> is a staxbt node, which needs a robot — "
-            f"'trees run' ticks built-in nodes only; run the trial with python -m staxbt.run "
-            f"--tree {path}")
+def _robot_nodes(loaded: LoadedTree, builtin: NodeRegistry) -> list[NodeSource]:
+    """The tree's nodes that are not built in (staxbt's, which need a robot), by line."""
+    sources = (loaded.source_of(node) for node in loaded.root.iterate())
+    return sorted((s for s in sources if s.node_type != "SubTree" and s.node_type not in builtin),
+                  key=lambda s: s.line)
