@@ -44,7 +44,7 @@ from staxbt.config import Config
 from staxbt.motion.collision import shelf_boxes
 from staxbt.perception.belief import Belief
 from staxbt.perception.occupancy import pose_grid
-from staxbt.render.camera import Camera
+from staxbt.render.camera import OPENCV_OFFSET, Camera
 from staxbt.world.geometry import Prism
 from staxbt.world.state import ShelfState
 
@@ -77,10 +77,15 @@ def _color(target: Color, rgba: tuple[float, float, float, float]) -> None:
     target.r, target.g, target.b, target.a = rgba
 
 
+def _set_rigid(translation, rotation, matrix: np.ndarray) -> None:
+    """A 4x4 pose into a message's Vector3 and Quaternion fields."""
+    matrix = np.asarray(matrix)
+    translation.x, translation.y, translation.z = (float(v) for v in matrix[:3, 3])
+    rotation.x, rotation.y, rotation.z, rotation.w = Rotation.from_matrix(matrix[:3, :3]).as_quat()
+
+
 def _set_pose(pose, matrix: np.ndarray) -> None:
-    x, y, z, w = Rotation.from_matrix(matrix[:3, :3]).as_quat()
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in matrix[:3, 3])
-    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = x, y, z, w
+    _set_rigid(pose.position, pose.orientation, matrix)
 
 
 # --- frames -----------------------------------------------------------------------------------
@@ -93,9 +98,7 @@ def transforms(poses: Mapping[str, np.ndarray], ns: int) -> FrameTransforms:
         t = out.transforms.add()
         _stamp(t, ns)
         t.parent_frame_id, t.child_frame_id = ROOT, name
-        x, y, z, w = Rotation.from_matrix(np.asarray(pose)[:3, :3]).as_quat()
-        t.translation.x, t.translation.y, t.translation.z = (float(v) for v in pose[:3, 3])
-        t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = x, y, z, w
+        _set_rigid(t.translation, t.rotation, pose)
     return out
 
 
@@ -103,7 +106,7 @@ def calibration(camera: Camera, ns: int, frame_id: str = CAMERA) -> CameraCalibr
     """The pinhole camera without distortion. Foxglove (as ROS) puts pixel centres at whole
     coordinates, staxbt at half ones (pixel u's centre ray passes through u + 0.5): its
     principal point is staxbt's less half a pixel."""
-    cx, cy = camera.cx - 0.5, camera.cy - 0.5
+    cx, cy = camera.cx - OPENCV_OFFSET, camera.cy - OPENCV_OFFSET
     out = CameraCalibration(frame_id=frame_id, width=camera.width, height=camera.height,
                             distortion_model="plumb_bob", D=[0.0] * 5,
                             K=[camera.fx, 0.0, cx, 0.0, camera.fy, cy, 0.0, 0.0, 1.0],

@@ -21,6 +21,9 @@ import numpy as np
 from staxbt.config import CameraConfig, SensorConfig, ShelfConfig
 
 # Rotation taking camera-frame vectors to the shelf frame (columns: camera axes in shelf).
+#: staxbt's principal point less OpenCV's: OpenCV, ROS, librealsense and Foxglove put pixel
+#: (u, v)'s centre at (u, v), staxbt at (u + 0.5, v + 0.5).
+OPENCV_OFFSET = 0.5
 R_SHELF_CAMERA = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
 Rotation = tuple[tuple[float, float, float], tuple[float, float, float],
                  tuple[float, float, float]]

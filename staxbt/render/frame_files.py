@@ -41,7 +41,14 @@ import numpy as np
 from PIL import Image
 
 from staxbt.config import DEFAULT, LIMITS, ShelfConfig
-from staxbt.render.camera import Camera, Rotation, from_quaternion, opening_problem, tilted
+from staxbt.render.camera import (
+    OPENCV_OFFSET,
+    Camera,
+    Rotation,
+    from_quaternion,
+    opening_problem,
+    tilted,
+)
 from staxbt.render.observation import Observation
 
 IMAGE_FILE_BYTES = 256 * 2**20  # a 2048 x 2048 float TIFF is 16 MiB uncompressed
@@ -81,9 +88,9 @@ def load_frame(rgb_path: str | Path, depth_path: str | Path, intrinsics_path: st
                          f"the images' {width}x{height}; give the calibration of the colour "
                          "camera at the size you saved")
     position, rotation = load_pose(pose_path)
-    # Every form read puts pixel centres at whole coordinates (OpenCV, ROS, librealsense);
-    # staxbt puts them at half ones: the principal point gains half a pixel.
-    camera = Camera(width, height, fx, fy, cx + 0.5, cy + 0.5, position, rotation)
+    # Every form read is in OpenCV's convention (ROS's and librealsense's too).
+    camera = Camera(width, height, fx, fy, cx + OPENCV_OFFSET, cy + OPENCV_OFFSET, position,
+                    rotation)
     problem = opening_problem(camera, shelf)
     if problem:
         raise FrameError(f"camera pose {pose_path}: {problem} ({_POSE_FRAME})")

@@ -13,7 +13,7 @@ import base64
 
 import numpy as np
 
-from staxbt.render.camera import Camera
+from staxbt.render.camera import OPENCV_OFFSET, Camera
 from staxbt.render.observation import Observation
 
 
@@ -86,7 +86,8 @@ def intrinsics(info: dict, topic: str = "camera_info") -> tuple[int, int, float,
     fx, fy, cx, cy = (float(k[0]), float(k[4]), float(k[2]), float(k[5]))
     if fx <= 0 or fy <= 0:
         raise FrameError(f"{topic}: K: focal lengths must be positive, got {fx}, {fy}")
-    return int(info.get("width", 0)), int(info.get("height", 0)), fx, fy, cx + 0.5, cy + 0.5
+    return (int(info.get("width", 0)), int(info.get("height", 0)), fx, fy, cx + OPENCV_OFFSET,
+            cy + OPENCV_OFFSET)
 
 
 def observation(rgb: dict, depth: dict, info: dict, shelf_camera: np.ndarray,

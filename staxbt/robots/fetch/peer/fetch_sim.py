@@ -36,7 +36,7 @@ from scipy.spatial.transform import Rotation
 
 from staxbt.config import Config
 from staxbt.motion.kinematics import FetchArm
-from staxbt.render.camera import Camera
+from staxbt.render.camera import OPENCV_OFFSET, Camera
 from staxbt.render.observation import observe_state
 from staxbt.render.sensor import Sensor
 from staxbt.robots.fetch import frames
@@ -598,8 +598,7 @@ class FetchSim:
     def _publish_camera(self, pose: np.ndarray, state, now: float) -> None:
         """One matched rgb8 / 16UC1 (mm) / camera_info set, drawn off the physics lock."""
         m = self.camera_model
-        # staxbt's Camera puts pixel centres at half coordinates: K's principal point + 0.5.
-        camera = Camera(m.width, m.height, m.fx, m.fy, m.cx + 0.5, m.cy + 0.5,
+        camera = Camera(m.width, m.height, m.fx, m.fy, m.cx + OPENCV_OFFSET, m.cy + OPENCV_OFFSET,
                         tuple(pose[:3, 3]), tuple(map(tuple, pose[:3, :3])))
         seed = int(np.random.SeedSequence([self._seed, self._looks]).generate_state(1)[0])
         sensor = Sensor(self._sensor_config, seed)
