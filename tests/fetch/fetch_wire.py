@@ -90,6 +90,19 @@ class PeerProcess:
         return self.out.lines[-1][1] if self.out.lines else ""
 
 
+def interrupted_recording(cwd: Path, timeout: float) -> tuple[int, Lines]:
+    """A trial against a fresh peer, recorded to ``cwd/trial.mcap`` and stopped by Ctrl-C once
+    its first step is printed: its exit status and its output."""
+    peer = PeerProcess(cwd)
+    try:
+        run = peer.run("--record", str(cwd / "trial.mcap"))
+        run.wait_for("step  1:", timeout)
+        run.proc.send_signal(signal.SIGINT)
+        return run.finish(15), run
+    finally:
+        peer.stop()
+
+
 def stack_scene(path: Path) -> Path:
     """A box on a low board that spans the shelf, in front of the target: the first action can
     only be a suction move of the box (the board carries it and has no room to be pushed)."""

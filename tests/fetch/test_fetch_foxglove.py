@@ -4,29 +4,21 @@ delivered frame beside the level view perception drew from it."""
 
 from __future__ import annotations
 
-import signal
-
 import numpy as np
 
 from staxbt.config import DEFAULT
 from staxbt.motion.kinematics import ARM_LINKS, BODY_LINKS, TCP_LINK
 from staxbt.motion.tool import DEFAULT_TOOL
 
-from fetch_wire import PeerProcess
+from fetch_wire import interrupted_recording
 from foxglove_decode import decode_all, matrix, transforms
 
 TRIAL_TIMEOUT = 180
 
 
 def test_a_fetch_recording_has_every_arm_link_and_both_cameras(tmp_path):
-    peer = PeerProcess(tmp_path)
-    try:
-        run = peer.run("--record", str(tmp_path / "trial.mcap"))
-        run.wait_for("step  1:", TRIAL_TIMEOUT)
-        run.proc.send_signal(signal.SIGINT)
-        assert run.finish(15) == 130, run.text
-    finally:
-        peer.stop()
+    code, run = interrupted_recording(tmp_path, TRIAL_TIMEOUT)
+    assert code == 130, run.text
     messages, _ = decode_all(tmp_path / "trial.mcap")
     last = {}
     for t in transforms(messages):

@@ -5,7 +5,6 @@ two programs in their own processes, as a user runs them."""
 from __future__ import annotations
 
 import re
-import signal
 import subprocess
 import sys
 
@@ -13,7 +12,7 @@ import pytest
 
 from staxbt.bt.recorder import read_recording
 
-from fetch_wire import PeerProcess, stack_scene
+from fetch_wire import PeerProcess, interrupted_recording, stack_scene
 
 TRIAL_TIMEOUT = 180
 
@@ -136,14 +135,7 @@ def test_a_lost_bridge_is_reported_within_two_seconds(tmp_path):
 
 
 def test_ctrl_c_mid_trial_exits_cleanly_and_keeps_the_recording(tmp_path):
-    peer = PeerProcess(tmp_path)
-    try:
-        run = peer.run("--record", str(tmp_path / "trial.mcap"))
-        run.wait_for("step  1:", TRIAL_TIMEOUT)
-        run.proc.send_signal(signal.SIGINT)
-        code = run.finish(15)
-    finally:
-        peer.stop()
+    code, run = interrupted_recording(tmp_path, TRIAL_TIMEOUT)
     assert code == 130, run.text
     assert "interrupted" in run.text
     _no_traceback(run.text)
