@@ -35,10 +35,17 @@ from typing import Any
 
 from py_trees.behaviour import Behaviour
 
-from staxbt.bt.loader import XmlElement, load_tree, parse_xml
-from staxbt.bt.ports import RESERVED_ATTRIBUTES, PortDirection
+from staxbt.bt.loader import (
+    SUBTREE_OWN_ATTRIBUTES,
+    XmlElement,
+    condition_scripts,
+    element_type,
+    load_tree,
+    parse_xml,
+    port_attributes,
+)
+from staxbt.bt.ports import PortDirection
 from staxbt.bt.registry import NodeRegistry, add_model_element
-from staxbt.bt.scripting import CONDITION_ATTRIBUTES
 
 MAGIC = b"BTCPP4-FileLogger2"
 PROTOCOL = 1
@@ -198,8 +205,7 @@ class _Expander:
         if source.tag == "SubTree":
             self._subtree(source, parent, path, uid)
             return
-        type_name = source.attrs["ID"] if source.tag in ("Action", "Condition", "Control",
-                                                          "Decorator") else source.tag
+        type_name = element_type(source)
         self.types.append(type_name)
         element = ET.SubElement(parent, type_name, {"name": source.attrs.get("name", type_name),
                                                     "_uid": str(uid)})
@@ -217,7 +223,7 @@ class _Expander:
         element = ET.SubElement(parent, "SubTree", {"ID": target, "_fullpath": fullpath,
                                                     "_uid": str(uid)})
         for key, value in sorted(source.attrs.items()):
-            if key not in ("ID", "name", "_autoremap") and key not in CONDITION_ATTRIBUTES:
+            if key not in SUBTREE_OWN_ATTRIBUTES:  # its remappings and literals
                 element.set(key, value)
         _copy_conditions(source, element)
         self.instance(target, fullpath)
@@ -226,8 +232,7 @@ class _Expander:
         """Input ports (defaults included), then the outputs that are not also inputs, each
         by name, as BT.CPP's std::map orders them."""
         ports = self.registry.get(type_name).ports
-        given = {k: v for k, v in source.attrs.items()
-                 if k not in RESERVED_ATTRIBUTES and k not in CONDITION_ATTRIBUTES}
+        given = port_attributes(source)
         values = {port.name: given.get(port.name, port.default_text()) for port in ports}
         inputs = sorted(p.name for p in ports if p.direction is not PortDirection.OUTPUT)
         outputs = sorted(p.name for p in ports if p.direction is PortDirection.OUTPUT)
@@ -235,8 +240,8 @@ class _Expander:
 
 
 def _copy_conditions(source: XmlElement, element: ET.Element) -> None:
-    for key in sorted(CONDITION_ATTRIBUTES & set(source.attrs)):
-        element.set(key, source.attrs[key])
+    for key, script in sorted(condition_scripts(source).items()):
+        element.set(key, script)
 
 
 def btcpp_xml(tree_xml: str, registry: NodeRegistry,

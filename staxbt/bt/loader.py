@@ -32,8 +32,9 @@ starting with ``_`` with the parent. A literal on the ``<SubTree>`` (``speed="0.
 into the subtree's own blackboard as a string, and ``{@key}`` names the root blackboard.
 
 Holds: :class:`TreeLoadError`, :class:`NodeSource`, :class:`LoadedTree`, :func:`load_tree`,
-:class:`TreeAnalysis`, :func:`analyse_tree`, :func:`check_tree`, and :func:`parse_xml`
-(expat, which keeps line numbers).
+:class:`TreeAnalysis`, :func:`analyse_tree`, :func:`check_tree`, :func:`parse_xml`
+(expat, which keeps line numbers) and the element readers :func:`element_type`,
+:func:`port_attributes` and :func:`condition_scripts` (the .btlog writer reads elements too).
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ from staxbt.config import LIMITS
 FORMAT_VERSION = "4"
 # BT.CPP's explicit notation, <Action ID="Grasp"/>, names the type in the ID attribute.
 EXPLICIT_TAGS = frozenset({"Action", "Condition", "Control", "Decorator"})
-_SUBTREE_OWN_ATTRIBUTES = frozenset({"ID", "name", "_autoremap"}) | CONDITION_ATTRIBUTES
+SUBTREE_OWN_ATTRIBUTES = frozenset({"ID", "name", "_autoremap"}) | CONDITION_ATTRIBUTES
 TEXT_LABEL = "<string>"
 
 
@@ -320,25 +321,28 @@ def _check_cycles(doc: _Document, problems: list[TreeLoadError]) -> None:
 # Pass 2: every node, out of context.
 
 
-def _type_name(element: XmlElement) -> str:
+def element_type(element: XmlElement) -> str:
+    """The node type an element names (``<Action ID="Grasp"/>`` names Grasp)."""
     if element.tag in EXPLICIT_TAGS and "ID" in element.attrs:
         return element.attrs["ID"]
     return element.tag
 
 
-def _port_attributes(element: XmlElement) -> dict[str, str]:
+def port_attributes(element: XmlElement) -> dict[str, str]:
+    """An element's attributes that bind ports (not ``name``, ``ID`` or a condition script)."""
     return {k: v for k, v in element.attrs.items()
             if k not in RESERVED_ATTRIBUTES and k not in CONDITION_ATTRIBUTES}
 
 
-def _condition_scripts(element: XmlElement) -> dict[str, str]:
+def condition_scripts(element: XmlElement) -> dict[str, str]:
+    """An element's pre/post-condition scripts, by attribute."""
     return {k: v for k, v in element.attrs.items() if k in CONDITION_ATTRIBUTES}
 
 
 def _script_problem(element: XmlElement, attribute: str, text: str,
                     error: ScriptSyntaxError) -> tuple[str, str]:
     """(problem, fix) for a script that does not parse."""
-    return (f"<{_type_name(element)}> {attribute}=\"{text}\": script error at column "
+    return (f"<{element_type(element)}> {attribute}=\"{text}\": script error at column "
             f"{error.column}: {error.problem}",
             "fix the script (trees/README.md, 'Scripting', has the language)")
 
@@ -363,7 +367,7 @@ class _NodeChecker:
         self.problems.append(TreeLoadError(self.doc.file, element.line, problem, fix))
 
     def _check(self, element: XmlElement) -> None:
-        for attribute, text in _condition_scripts(element).items():
+        for attribute, text in condition_scripts(element).items():
             self._check_script(element, attribute, text)
         if element.tag == "SubTree":
             self._check_subtree(element)
@@ -374,7 +378,7 @@ class _NodeChecker:
             self._check_node(element)
 
     def _check_node(self, element: XmlElement) -> None:
-        type_name = _type_name(element)
+        type_name = element_type(element)
         if type_name not in self.registry:
             close = self.registry.closest(type_name)
             fix = f"did you mean <{close}>?" if close else "register the node type or fix the tag"
@@ -415,7 +419,7 @@ class _NodeChecker:
 
     def _check_ports(self, element: XmlElement, type_name: str, model: NodeModel) -> None:
         try:
-            bindings = bind_attributes(type_name, model.ports, _port_attributes(element),
+            bindings = bind_attributes(type_name, model.ports, port_attributes(element),
                                        lambda key: key)
         except PortValueError as error:
             self._problem(element, error.problem, error.fix)
@@ -444,7 +448,7 @@ class _NodeChecker:
             self._problem(element, f'_autoremap="{autoremap}" is not true or false',
                           'write _autoremap="true" or _autoremap="false"')
         for attribute, value in element.attrs.items():
-            if attribute not in _SUBTREE_OWN_ATTRIBUTES:
+            if attribute not in SUBTREE_OWN_ATTRIBUTES:
                 self._check_remap(element, attribute, value)
 
     def _check_remap(self, element: XmlElement, attribute: str, value: str) -> None:
@@ -516,7 +520,7 @@ class _Use:
 
 def _parsed_conditions(element: XmlElement) -> dict[str, Program]:
     # Pass 2 reported every script that does not parse, so these parse.
-    return {k: parse_script(v) for k, v in _condition_scripts(element).items()}
+    return {k: parse_script(v) for k, v in condition_scripts(element).items()}
 
 
 def _segment(element: XmlElement) -> str:
@@ -564,9 +568,9 @@ class _Planner:
                                 "use fewer SubTree instances of large trees, or loops")
         if element.tag == "SubTree":
             return self._subtree(element, scope, path, tree_id)
-        type_name = _type_name(element)
+        type_name = element_type(element)
         model = self.registry.get(type_name)
-        bindings = bind_attributes(model.name, model.ports, _port_attributes(element),
+        bindings = bind_attributes(model.name, model.ports, port_attributes(element),
                                    scope.resolve)
         for port in model.ports:
             binding = bindings[port.name]
@@ -584,7 +588,7 @@ class _Planner:
         autoremap = bool(parse_bool(element.attrs.get("_autoremap", "false")))
         inner = _Scope(namespace, scope.root_namespace, scope, autoremap=autoremap)
         for attribute, value in element.attrs.items():
-            if attribute in _SUBTREE_OWN_ATTRIBUTES:
+            if attribute in SUBTREE_OWN_ATTRIBUTES:
                 continue
             key = parse_reference(value, attribute)
             if key is not None:
