@@ -38,18 +38,6 @@ def segmentation_to_rgb(segmentation: np.ndarray) -> np.ndarray:
     return palette[segmentation]
 
 
-def side_by_side(images: list[np.ndarray], gap: int = 4) -> np.ndarray:
-    """The images left to right, ``gap`` white pixels apart, top-aligned."""
-    height = max(im.shape[0] for im in images)
-    parts = []
-    for i, im in enumerate(images):
-        if i:
-            parts.append(np.full((height, gap, 3), 255, np.uint8))
-        pad = np.full((height - im.shape[0], im.shape[1], 3), 255, np.uint8)
-        parts.append(np.concatenate([im, pad], axis=0))
-    return np.concatenate(parts, axis=1)
-
-
 def save_png(image: np.ndarray, path: str | Path, scale: int = 1) -> None:
     """Write ``image`` (H, W, 3) uint8 as PNG, each pixel repeated ``scale`` times."""
     if scale > 1:
