@@ -290,3 +290,16 @@ def test_run_halts_what_still_runs_and_reports_a_failing_on_halted(tmp_path, cap
     err = capsys.readouterr().err
     assert err.startswith(f"error at halting after tick 2: {tree}:3: _onHalted \"missing += "
                           "1\": The blackboard entry [missing] doesn't exist")
+
+
+def test_a_registered_enum_reads_as_its_number_in_a_tree():
+    registry = builtin_registry()
+    registry.register_enum("GENTLE", 2)
+    xml = ('<root BTCPP_format="4"><BehaviorTree ID="M">'
+           '<Script code="speed := GENTLE * 0.25"/></BehaviorTree></root>')
+    py_trees.blackboard.Blackboard.clear()
+    loaded = load_tree(xml, registry)
+    loaded.tree.tick()
+    assert py_trees.blackboard.Blackboard.storage["/speed"] == 0.5
+    with pytest.raises(ValueError, match="cannot be a script name"):
+        registry.register_enum("true", 1)
