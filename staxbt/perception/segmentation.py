@@ -203,6 +203,10 @@ def _split_stacks(labels: np.ndarray, points: np.ndarray) -> np.ndarray:
 STACK_BIN = 0.004  # m: height bins of a component's points
 STACK_STEP = 0.01  # m: how much narrower or further back an upper layer must be
 STACK_LAYER = 30  # px: the least pixels of each layer
+# m: how far an upper layer must rise above the cut. A top face seen from above, under depth
+# noise, spills points a bin or two above its own: they span less x and lie further back than
+# the face below (the box's front), as an upper object would, but rise only millimetres.
+STACK_RISE = 0.02
 
 
 def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
@@ -221,6 +225,9 @@ def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
         below, above = k < b, k > b + 1
         if below.sum() < STACK_LAYER or above.sum() < STACK_LAYER:
             continue
+        cut = float(z.min() + (b + 1.5) * STACK_BIN)
+        if _percentiles(z[above], (95,))[0] - cut < STACK_RISE:
+            continue
         lo_b, hi_b = _percentiles(xy[below, 0], (5, 95))
         lo_a, hi_a = _percentiles(xy[above, 0], (5, 95))
         (front_b,) = _percentiles(xy[below, 1], (95,))
@@ -229,7 +236,7 @@ def _layer_height(z: np.ndarray, xy: np.ndarray) -> float | None:
                    (hi_b - hi_a >= STACK_STEP and lo_a - lo_b >= -STACK_STEP / 2)
         if narrower or (front_b - front_a >= STACK_STEP and lo_a >= lo_b - STACK_STEP / 2
                         and hi_a <= hi_b + STACK_STEP / 2):
-            return float(z.min() + (b + 1.5) * STACK_BIN)
+            return cut
     return None
 
 
