@@ -121,3 +121,44 @@ def test_a_view_with_no_possible_pose_updates_like_any_other():
     assert updated.possible.any()
     assert np.array_equal(updated.possible, fresh.possible)
     assert np.array_equal(updated.columns, fresh.columns)
+
+
+def _hidden_target_shelf():
+    target = target_at(0.0, -0.10)
+    occluder = box("occ", (0.2, 0.06, 0.2), (0.0, -0.035, 0.0))  # hides all of it
+    state = make_state([occluder], target=target)
+    obs = observe(state)
+    assert not (obs.segmentation == obs.target_label).any()
+    return state, obs, [occluder.prism]
+
+
+def test_target_pixels_that_no_pose_explains_leave_the_distribution_uncollapsed():
+    # A stray line of "target" pixels high on the back wall, where no target pose's silhouette
+    # reaches (a rectified frame's hole taking the target's label did this): nothing is known
+    # of the target from them, so the distribution is the one without them, and no bound on
+    # the target's place keeps the actions off the shelf's floor.
+    _, obs, inner = _hidden_target_shelf()
+    stray = np.zeros(obs.depth.shape, bool)
+    stray[20:26, 200] = True
+    plain = MODEL.compute(obs.depth, inner)
+    occupancy = MODEL.compute(obs.depth, inner, stray)
+    assert occupancy[1.0].n_possible > 0  # (a taller target could not hide behind it)
+    for ratio, occ in occupancy.items():
+        assert not occ.collapsed
+        assert np.array_equal(occ.possible, plain[ratio].possible)
+        assert np.array_equal(occ.p1d, plain[ratio].p1d)
+        assert MODEL.bound(occ) is None
+
+
+def test_target_pixels_some_pose_explains_still_collapse_the_distribution():
+    # The same shelf with the pixels where a hidden pose's silhouette would put them (behind
+    # the occluder's top edge): they collapse onto the poses that cover them.
+    state, obs, inner = _hidden_target_shelf()
+    t = state.target.prism
+    u, v, _ = CAMERA.project(np.array([(t.x0 + t.x1) / 2, (t.y0 + t.y1) / 2, t.z1 / 2]))
+    seen = np.zeros(obs.depth.shape, bool)
+    seen[int(v) - 1:int(v) + 2, int(u) - 1:int(u) + 2] = True
+    occ = MODEL.compute(np.where(seen, 0.0, obs.depth), inner, seen)[1.0]
+    assert occ.collapsed and 0 < occ.n_possible < MODEL.compute(obs.depth, inner)[1.0].n_possible
+    bound = MODEL.bound(occ)
+    assert bound is not None and bound.x0 <= t.x0 and t.x1 <= bound.x1

@@ -218,11 +218,17 @@ class OccupancyModel:
         """
         view = self.view(depth, target_mask)
         footprints = [self._footprint_hits(self._gx, self._gy, p) for p in obstacles]
+        plain: DepthView | None = None
         out = {}
         for ratio in self.heights:
-            t = self.tables(ratio, view, obstacles, footprints)
+            t, used = self.tables(ratio, view, obstacles, footprints), view
+            if view.collapse and t.count == 0:
+                # No pose the frame allows explains the target pixels (a few stray ones, or
+                # a target of another shape): they say nothing of where this one is.
+                plain = plain or self.view(depth)
+                t, used = self.tables(ratio, plain, obstacles, footprints), plain
             out[ratio] = Occupancy(ratio, t.p1d, t.possible.reshape(self.grid_shape),
-                                   view.collapse, t, view,
+                                   used.collapse, t, used,
                                    partial(self._splat, self.bands[ratio], t.possible))
         return out
 
@@ -373,7 +379,8 @@ class OccupancyModel:
         cum = np.vstack([np.zeros((1, mask.shape[1])), np.cumsum(mask, axis=0)])
         inside = cum[np.maximum(b["sil1"] + 1, b["sil0"]), e.col] - cum[b["sil0"], e.col]
         covered = np.bincount(e.pose, weights=inside, minlength=n_poses)
-        return covered >= _COVERAGE * covered.max()
+        best = covered.max(initial=0.0)
+        return covered >= _COVERAGE * best if best > 0 else np.zeros(n_poses, bool)
 
     def _splat(self, b: dict[str, np.ndarray], possible: np.ndarray) -> np.ndarray:
         """Sum of the possible poses' silhouettes over their count."""
