@@ -153,3 +153,32 @@ def test_the_oracle_reads_the_true_state_and_follows_its_plan():
         (action,) = oracle.rank(perceive(observe(holder["state"]), DEFAULT))
         holder["state"] = apply_action(holder["state"], action, DEFAULT.actions).state
     assert target_visibility(holder["state"], CAMERA) >= V
+
+
+def test_on_a_redrawn_frame_a_move_of_nothing_frees_no_support():
+    # RGB-D segmentation under carmine: an object's seen mask is wider than its certain part,
+    # from which a move's columns are predicted. Measured against the mask, a move by nothing
+    # would score the difference; sigma_t reads the certain part's predicted columns instead.
+    from dataclasses import replace
+
+    from staxbt.actions.prediction import View, predicted_columns
+    from staxbt.render.sensor import Sensor
+    from staxbt.world.action import Action
+
+    config = DEFAULT.with_overrides(sensor={"model": "carmine"},
+                                    perception={"segmentation": "rgbd"})
+    credited = 0.0
+    for seed in (3, 4, 5):
+        state = generated(10, 1, seed)[0].state
+        belief = perceive(Sensor(config.sensor, seed).apply(observe(state)), config)
+        assert belief.redrawn
+        scene = scene_from_belief(belief)
+        view = View(belief.observation.depth, belief.observation.segmentation)
+        stays = [Action("push", o.id, dx=0.0,
+                        columns=predicted_columns(view, o.label, o.inner, CAMERA))
+                 for o in scene.objects]
+        assert not support_reduction(belief, stays, scene).any(), seed
+        masks = tuple(replace(o, columns=b.columns)
+                      for o, b in zip(scene.objects, belief.objects, strict=True))
+        credited += support_reduction(belief, stays, replace(scene, objects=masks)).sum()
+    assert credited > 0  # what the seen masks would have given moves of nothing

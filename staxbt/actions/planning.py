@@ -10,8 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from staxbt.actions.prediction import View
+from staxbt.actions.prediction import View, predicted_columns
 from staxbt.perception.belief import Belief
+from staxbt.perception.objects import ObservedObject
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism
 from staxbt.world.objects import FLOOR
@@ -29,7 +30,7 @@ class PlanningObject:
     is_top: bool  # nothing is known to rest on it
     top_known: bool  # its top height is known, so things can be placed on it
     below_areas: tuple[float, ...]  # cross-section areas of the objects beneath it
-    columns: tuple[int, int] | None  # its visible image columns now (DARSS's sigma_t)
+    columns: tuple[int, int] | None  # the image columns it covers now (DARSS's sigma_t)
     label: int | None = None  # its segmentation label, when it comes from an observation
 
     @property
@@ -81,7 +82,7 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
         outer = o.outer if o.outer.z0 <= o.bottom else o.outer.with_z(o.bottom, o.outer.z1)
         out.append(PlanningObject(o.id, outer, o.inner, support, o.label not in resting,
                                   o.top_known and o.shape != "unknown", tuple(below),
-                                  o.columns, o.label))
+                                  _standing(belief, o), o.label))
     obs = belief.observation
     # What certainly stands where nothing seen can be moved: the seen target, and whatever the
     # tool has met that no estimate explains (a hidden object it was blocked by).
@@ -91,6 +92,17 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
     return PlanningScene(tuple(out), tuple(known), tuple(names),
                          view=View(obs.depth, obs.segmentation), redrawn=belief.redrawn,
                          blocked=belief.blocked, moves=belief.moves)
+
+
+def _standing(belief: Belief, o: ObservedObject) -> tuple[int, int] | None:
+    """The columns a policy takes ``o`` to cover where it stands: those it is seen in, or on a
+    frame perception redrew, those its certain part is predicted in, as a move's are (the
+    seen mask is wider than the certain part, so measured against the mask even a move of
+    nothing would free columns)."""
+    if not belief.redrawn:
+        return o.columns
+    obs = belief.observation
+    return predicted_columns(View(obs.depth, obs.segmentation), o.label, o.inner, obs.camera)
 
 
 def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from staxbt.actions.generate import DAR, FULL, NO_DESTACK, NO_STACK, ActionSet, generate_actions
-from staxbt.actions.planning import scene_from_state
+from staxbt.actions.planning import PlanningScene, scene_from_belief, scene_from_state
 from staxbt.perception.belief import Belief
 from staxbt.policies.base import PolicyBase, register
 from staxbt.policies.scoring import column_support, prefix_sums, rank_by
@@ -23,10 +23,13 @@ from staxbt.world.first_order import apply_action
 from staxbt.world.state import ShelfState
 
 
-def support_reduction(belief: Belief, actions: list[Action]) -> np.ndarray:
-    """Delta sigma of every action (Eq. 2)."""
+def support_reduction(belief: Belief, actions: list[Action],
+                      scene: PlanningScene | None = None) -> np.ndarray:
+    """Delta sigma of every action (Eq. 2); ``scene``: the belief's planning scene, when the
+    caller has it (sigma_t reads its objects' columns)."""
+    scene = scene_from_belief(belief) if scene is None else scene
     prefix = prefix_sums(belief.p_target)
-    now = {o.id: column_support(prefix, o.columns) for o in belief.objects}
+    now = {o.id: column_support(prefix, o.columns) for o in scene.objects}
     return np.array([now[a.object_id] - column_support(prefix, a.columns) for a in actions])
 
 
@@ -38,8 +41,9 @@ class Darss(PolicyBase):
     kinds: ActionSet = FULL
 
     def rank(self, belief: Belief) -> list[Action]:
-        actions = self.candidates(belief, self.kinds)
-        return rank_by(actions, support_reduction(belief, actions), self.ties())
+        scene = scene_from_belief(belief)
+        actions = self.candidates(belief, self.kinds, scene=scene)
+        return rank_by(actions, support_reduction(belief, actions, scene), self.ties())
 
 
 @register

@@ -152,7 +152,7 @@ class Reveal(PolicyBase):
         root.problem.background = self._behind(belief, root.problem.background)
         ratio = belief.target_ratio
         alive = self._countable(self._possible(root, ratio))
-        darss = support_reduction(belief, actions)
+        darss = support_reduction(belief, actions, scene)
         shows = None
         if belief.target_seen:
             score = self._uncovering(scene, actions, darss, root, belief)
