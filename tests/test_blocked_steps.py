@@ -135,3 +135,21 @@ def test_a_blocked_move_is_not_proposed_again_even_where_the_estimates_explain_i
     assert blocked not in again and after.blocked == (blocked,)
     assert [a for a in actions if a.object_id != blocked.object_id] == \
         [a for a in again if a.object_id != blocked.object_id]
+
+
+def test_after_a_blocked_push_no_push_of_that_object_that_way_from_there_comes_back():
+    # A push is blocked only when its object cannot move at all, so a push of another length
+    # the same way meets the same thing at once; the other way, and other objects, stay.
+    scene = generated(10, 1, 4)[0]
+    frame = observe(scene.state)
+    belief = perceive(frame, DEFAULT)
+    actions = generate_actions(scene_from_belief(belief), DEFAULT, CAMERA)
+    push = next(a for a in actions if a.kind == "push")
+    longer = replace(push, dx=push.dx * 2.5)  # what a wandering estimate proposes
+    after = perceive(frame, DEFAULT, belief, blocked=longer)
+    again = generate_actions(scene_from_belief(after), DEFAULT, CAMERA)
+    same_way = [a for a in again if a.kind == "push" and a.object_id == push.object_id
+                and (a.dx > 0) == (push.dx > 0)]
+    assert push not in again and not same_way
+    assert [a for a in actions if a.object_id != push.object_id or a.kind != "push"
+            or (a.dx > 0) != (push.dx > 0)] == again

@@ -356,9 +356,15 @@ _SAME_SPOT = 0.01  # m: moves of one object to spots this close are the same mov
 
 def _same_move(a: Action, b: Action) -> bool:
     """``a`` repeats the blocked move ``b``: the same object, kind and support, its tool
-    bound for the same spot."""
-    return (a.object_id, a.kind, a.support) == (b.object_id, b.kind, b.support) and \
-        abs(a.q[0] + a.dx - b.q[0] - b.dx) < _SAME_SPOT and \
+    bound for the same spot; for a push, one the same way from the same spot, however far (a
+    push is blocked only when its object cannot move at all: a longer or shorter one meets
+    the same thing at once)."""
+    if (a.object_id, a.kind, a.support) != (b.object_id, b.kind, b.support):
+        return False
+    if a.kind == "push":
+        return (a.dx > 0) == (b.dx > 0) and abs(a.q[0] - b.q[0]) < _SAME_SPOT and \
+            abs(a.q[1] - b.q[1]) < _SAME_SPOT
+    return abs(a.q[0] + a.dx - b.q[0] - b.dx) < _SAME_SPOT and \
         abs(a.q[1] + a.dy - b.q[1] - b.dy) < _SAME_SPOT
 
 
