@@ -140,6 +140,20 @@ def test_tracks_tell_objects_of_one_colour_apart_by_place() -> None:
     assert names == {5: "seen2", 7: "seen1"}
 
 
+def test_the_object_the_robot_moved_is_looked_for_where_the_move_took_it() -> None:
+    # Two red objects; the robot takes seen1 from x = -0.2 to 0.15, in front of seen2, which
+    # the next frame does not show. By place alone the moved one is nearer seen2's last place
+    # (0.05 m against 0.35 m) and would take its id; where the move took seen1, it is seen1.
+    _, tracks = Tracks().assign([_estimate(1, -0.2), _estimate(2, 0.2)], {1: RED_C, 2: RED_C})
+    names, _ = tracks.assign([_estimate(4, 0.15)], {4: RED_C})
+    assert names == {4: "seen2"}  # what a frame alone says
+    names, after = tracks.moved({"seen1"}, (0.35, 0.0, 0.0)).assign([_estimate(4, 0.15)],
+                                                                     {4: RED_C})
+    assert names == {4: "seen1"}
+    assert {t.id: t.centre[0] for t in after.tracks} == pytest.approx({"seen1": 0.15,
+                                                                       "seen2": 0.2})
+
+
 def _two_objects() -> tuple[np.ndarray, dict[str, int]]:
     truth = np.zeros((40, 60), np.int32)
     truth[5:25, 5:25] = 1

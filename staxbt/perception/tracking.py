@@ -6,7 +6,8 @@ an object's mean chromaticity (colour over brightness, so shading and exposure l
 the same wherever it goes, while its place changes only for the object the robot moved (and
 what stood on it). So the cost of a match is the chromaticity distance plus, at a much lower
 weight, how far the estimate's centre moved; two objects of one colour are told apart by where
-they are. Matches are chosen together (the assignment problem, scipy's
+they are. The object the robot moved (and what stood on it) is looked for where the move
+took it (:meth:`Tracks.moved`). Matches are chosen together (the assignment problem, scipy's
 ``linear_sum_assignment``), and an object that is hidden now keeps its id for when it shows
 again.
 """
@@ -66,6 +67,14 @@ class Tracks:
             updated[names[label]] = Track(names[label], tuple(float(v) for v in c),
                                           tuple(float(v) for v in centre))
         return names, Tracks(tuple(updated.values()), issued)
+
+
+    def moved(self, ids: set[str], by: tuple[float, float, float]) -> Tracks:
+        """The tracks with the centres of ``ids`` shifted by ``by``: where the robot's move
+        took them, so that the next frame finds them there (a moved object is followed)."""
+        shift = np.asarray(by, float)
+        return Tracks(tuple(Track(t.id, t.chroma, tuple(float(v) for v in np.add(t.centre, shift)))
+                            if t.id in ids else t for t in self.tracks), self.issued)
 
 
 def _centre(o: ObservedObject) -> np.ndarray:
