@@ -3,11 +3,13 @@
 ``python -m staxbt.run --robot sim --config configs/fetch_head.toml`` on the default shelf
 (a generated 10-object shelf, seed 0): the sim robot's frames come from the head camera
 (position (0, 1.15, 0.55), tilted 17 degrees down) as a Carmine delivers them, perception
-segments them itself and rectifies them into the level view. Measured: SUCCESS after 9 steps
-(16 before perception took the head camera's bound on each box's back, rectify.seen_backs;
-the level camera's frames reveal the same shelf in 6). The outcome is sensitive to perception
-and action generation: with no-op rearrangements allowed on redrawn frames (a 1 mm "already
-there" test) the same trial ran out of its 20 steps.
+segments them itself and rectifies them into the level view. Measured on this commit's code:
+with REVEAL's tree (trees/stax_ray_reveal.xml) SUCCESS after 14 steps; with the default tree
+(DARSS) FAILURE at the horizon of 20 (the level camera with the simulator's labels reveals the
+same shelf in 6). It took 9 steps before the arm's links were checked against the believed
+objects and the hand filter kept the candidates the arm can make (issue 16). The outcome is
+sensitive to perception and action generation: with no-op rearrangements allowed on redrawn
+frames (a 1 mm "already there" test) DARSS ran out of its 20 steps even then.
 """
 
 from __future__ import annotations
@@ -33,20 +35,34 @@ def test_the_config_is_the_head_camera_with_rgbd_segmentation() -> None:
     assert camera.position == (0.0, 1.15, 0.55) and not camera.level
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "since the arm's links are checked against the believed objects and filtered before "
-    "ranking (issue 16), DARSS runs out of its 20 steps on this shelf at visibility 0.22; the "
-    "hand filter refuses 169 actions there by believed objects, 138 of them true contacts "
-    "(benchmarks/bench_hand_refusals.py)"))
-def test_the_sim_robot_reveals_the_target_from_the_head_camera() -> None:
+def _run(*extra: str) -> list[str]:
     out = subprocess.run([sys.executable, "-m", "staxbt.run", "--robot", "sim", "--config",
-                          str(CONFIG)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+                          str(CONFIG), *extra], cwd=ROOT, capture_output=True, text=True,
+                         timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
-    lines = out.stdout.splitlines()
-    assert lines[0].startswith("sim: 10 objects"), out.stdout
+    return out.stdout.splitlines()
+
+
+def _revealed_by_perception_alone(lines: list[str]) -> None:
+    assert lines[0].startswith("sim: 10 objects"), lines
     steps = [line for line in lines if line.startswith("step ")]
-    assert steps and steps[0].startswith("step  1: "), out.stdout
+    assert steps and steps[0].startswith("step  1: "), lines
     # Perception named the objects itself (its track ids: seen1, seen2 ...), not the simulator.
-    assert all(line.split()[3].startswith("seen") for line in steps), out.stdout
-    assert any(line.startswith("SUCCESS: the target is revealed") for line in lines), out.stdout
+    assert all(line.split()[3].startswith("seen") for line in steps), lines
+    assert any(line.startswith("SUCCESS: the target is revealed") for line in lines), lines
     assert "the simulator's exact visibility" in lines[-1]  # a sensor model's verdict line
+
+
+def test_reveal_on_the_sim_robot_reveals_the_target_from_the_head_camera() -> None:
+    # Measured: SUCCESS after 14 steps, the simulator's exact visibility 1.00.
+    _revealed_by_perception_alone(_run("--tree", str(ROOT / "trees" / "stax_ray_reveal.xml")))
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "DARSS runs out of its 20 steps at visibility 0.22: the target stands behind box6 against "
+    "the left wall, where the arm's hand cannot reach round it, and 12 of the 20 steps (as "
+    "foss --reach runs them, the same hand filter) score 0 for every candidate, so the "
+    "episode's seeded order picks moves that crowd the front of the shelf (README, 'the head "
+    "camera'); REVEAL's look-ahead reveals it (the test above)"))
+def test_the_sim_robot_reveals_the_target_from_the_head_camera() -> None:
+    _revealed_by_perception_alone(_run())
