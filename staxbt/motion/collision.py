@@ -136,6 +136,7 @@ class ShelfCollider:
             [np.full(len(g.box_half_sizes), i) for i, g in enumerate(links)]).astype(int)
         self._obb_poses = np.concatenate([g.box_poses for g in links])
         self._obb_half = np.concatenate([g.box_half_sizes for g in links])
+        self._obb_bound = np.linalg.norm(self._obb_half, axis=1)[:, None] + margin
 
     def first_hit(self, link_poses: np.ndarray) -> tuple[str, str] | None:
         """(link, shelf part) of a contact, or None; ``link_poses`` (L, 4, 4) in link order."""
@@ -152,7 +153,7 @@ class ShelfCollider:
         centres += frames[:, :3, 3]
         gap = np.maximum(self._lo[None] - centres[:, None], 0.0)
         gap += np.maximum(centres[:, None] - self._hi[None], 0.0)
-        touching = np.linalg.norm(gap, axis=2) < self._sphere_radii[:, None] + self.margin
+        touching = _lengths(gap) < self._sphere_radii[:, None] + self.margin
         return self._name(touching, self._sphere_link)
 
     def _box_hit(self, link_poses: np.ndarray) -> tuple[str, str] | None:
@@ -163,8 +164,7 @@ class ShelfCollider:
         # Broad phase: only pairs whose bounding spheres touch go through the exact test.
         gap = np.maximum(self._lo[None] - centre[:, None], 0.0)
         gap += np.maximum(centre[:, None] - self._hi[None], 0.0)
-        bound = np.linalg.norm(self._obb_half, axis=1)[:, None] + self.margin
-        near = np.argwhere(np.linalg.norm(gap, axis=2) < bound)
+        near = np.argwhere(_lengths(gap) < self._obb_bound)
         if len(near) == 0:
             return None
         m, k = near[:, 0], near[:, 1]
@@ -186,6 +186,12 @@ class ShelfCollider:
             return None
         i, k = np.argwhere(touching)[0]
         return self.link_names[owner[i]], self.box_names[k]
+
+
+def _lengths(v: np.ndarray) -> np.ndarray:
+    """Lengths along the last axis: ``np.linalg.norm(v, axis=-1)``'s arithmetic (to the bit)
+    without its checks."""
+    return np.sqrt(np.add.reduce(v * v, axis=-1))
 
 
 def _obb_radius(axes: np.ndarray, rot: np.ndarray, half: np.ndarray) -> np.ndarray:

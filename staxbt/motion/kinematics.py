@@ -292,7 +292,7 @@ class FetchArm:
         error = None  # the error at q, when the loop ended on it
         for _ in range(max_iterations):
             error = self._pose_error(q, target)
-            position_error, angle_error = np.linalg.norm(error[:3]), np.linalg.norm(error[3:])
+            position_error, angle_error = _length(error[:3]), _length(error[3:])
             if position_error < _IK_CONVERGED_POSITION and angle_error < _IK_CONVERGED_ANGLE:
                 break
             # Stop when the error no longer falls (a limit or a singularity holds it up).
@@ -321,8 +321,8 @@ class FetchArm:
             return False
         if error is None:
             error = self._pose_error(q, target)
-        return bool(np.linalg.norm(error[:3]) < IK_POSITION_TOLERANCE
-                    and np.linalg.norm(error[3:]) < IK_ANGLE_TOLERANCE)
+        return bool(_length(error[:3]) < IK_POSITION_TOLERANCE
+                    and _length(error[3:]) < IK_ANGLE_TOLERANCE)
 
     # --- collision geometry ---------------------------------------------------------------
 
@@ -370,6 +370,13 @@ def _bounded_step(q: np.ndarray, jacobian: np.ndarray, error: np.ndarray, lo: np
     return np.clip(q + step, lo, hi)
 
 
+def _length(v: np.ndarray) -> float:
+    """Euclidean length of a short vector: ``np.linalg.norm``'s own arithmetic (a dot product
+    and a square root, to the bit) without its checks, which the IK loop pays thousands of
+    times per plan."""
+    return math.sqrt(v.dot(v))
+
+
 def rotation_vector(rot: np.ndarray) -> np.ndarray:
     """Axis times angle (rad) of a rotation matrix (the SO(3) logarithm)."""
     cos = np.clip((np.trace(rot) - 1.0) / 2.0, -1.0, 1.0)
@@ -383,12 +390,12 @@ def rotation_vector(rot: np.ndarray) -> np.ndarray:
     axis = np.sqrt(np.maximum((np.diag(rot) + 1.0) / 2.0, 0.0))
     k = int(np.argmax(axis))
     axis = (rot[:, k] + np.eye(3)[:, k]) / (2 * axis[k])
-    return angle * axis / np.linalg.norm(axis)
+    return angle * axis / _length(axis)
 
 
 def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
     """Angle (rad) between two rotation matrices."""
-    return float(np.linalg.norm(rotation_vector(a.T @ b)))
+    return _length(rotation_vector(a.T @ b))
 
 
 @dataclass(frozen=True)
