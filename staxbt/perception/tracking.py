@@ -68,12 +68,11 @@ class Tracks:
                                           tuple(float(v) for v in centre))
         return names, Tracks(tuple(updated.values()), issued)
 
-
     def moved(self, ids: set[str], by: tuple[float, float, float]) -> Tracks:
         """The tracks with the centres of ``ids`` shifted by ``by``: where the robot's move
         took them, so that the next frame finds them there (a moved object is followed)."""
         shift = np.asarray(by, float)
-        return Tracks(tuple(Track(t.id, t.chroma, tuple(float(v) for v in np.add(t.centre, shift)))
+        return Tracks(tuple(Track(t.id, t.chroma, tuple(float(v) for v in t.centre + shift))
                             if t.id in ids else t for t in self.tracks), self.issued)
 
 
