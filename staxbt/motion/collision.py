@@ -132,6 +132,16 @@ class ShelfCollider:
             [np.full(len(g.sphere_radii), i) for i, g in enumerate(links)]).astype(int)
         self._sphere_centres = np.concatenate([g.sphere_centres for g in links])
         self._sphere_radii = np.concatenate([g.sphere_radii for g in links])
+        # Each link's spheres inside one bounding sphere (link frame): a box no link's bound
+        # reaches meets none of its spheres, and most of a plan's tests end there.
+        self._bound_centres = np.zeros((len(links), 3))
+        self._bound_radii = np.full(len(links), -np.inf)
+        for i, g in enumerate(links):
+            if len(g.sphere_radii):
+                c = g.sphere_centres.mean(axis=0)
+                self._bound_centres[i] = c
+                self._bound_radii[i] = float(np.max(_lengths(g.sphere_centres - c)
+                                                    + g.sphere_radii)) + 1e-9
         self._obb_link = np.concatenate(
             [np.full(len(g.box_half_sizes), i) for i, g in enumerate(links)]).astype(int)
         self._obb_poses = np.concatenate([g.box_poses for g in links])
@@ -148,13 +158,31 @@ class ShelfCollider:
     def _sphere_hit(self, link_poses: np.ndarray) -> tuple[str, str] | None:
         if len(self._sphere_radii) == 0:
             return None
-        frames = link_poses[self._sphere_link]
-        centres = np.einsum("nij,nj->ni", frames[:, :3, :3], self._sphere_centres)
+        near = self._near_bounds(link_poses)  # (L, B)
+        links, boxes = near.any(axis=1), near.any(axis=0)
+        if not links.any():
+            return None
+        spheres = links[self._sphere_link]
+        owner = self._sphere_link[spheres]
+        frames = link_poses[owner]
+        centres = np.einsum("nij,nj->ni", frames[:, :3, :3], self._sphere_centres[spheres])
         centres += frames[:, :3, 3]
+        lo, hi = self._lo[boxes], self._hi[boxes]
+        gap = np.maximum(lo[None] - centres[:, None], 0.0)
+        gap += np.maximum(centres[:, None] - hi[None], 0.0)
+        touching = _lengths(gap) < self._sphere_radii[spheres][:, None] + self.margin
+        if not touching.any():
+            return None
+        i, k = np.argwhere(touching)[0]  # the first sphere, then box, as over all of them
+        return self.link_names[owner[i]], self.box_names[np.flatnonzero(boxes)[k]]
+
+    def _near_bounds(self, link_poses: np.ndarray) -> np.ndarray:
+        """(L, B): whether link l's bounding sphere reaches box b."""
+        centres = np.einsum("lij,lj->li", link_poses[:, :3, :3], self._bound_centres)
+        centres += link_poses[:, :3, 3]
         gap = np.maximum(self._lo[None] - centres[:, None], 0.0)
         gap += np.maximum(centres[:, None] - self._hi[None], 0.0)
-        touching = _lengths(gap) < self._sphere_radii[:, None] + self.margin
-        return self._name(touching, self._sphere_link)
+        return _lengths(gap) < self._bound_radii[:, None] + self.margin
 
     def _box_hit(self, link_poses: np.ndarray) -> tuple[str, str] | None:
         if len(self._obb_half) == 0:

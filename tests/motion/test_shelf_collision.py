@@ -6,7 +6,7 @@ import numpy as np
 
 from staxbt.config import DEFAULT
 from staxbt.motion.collision import PrimitiveBuilder, ShelfBox, ShelfCollider, shelf_boxes
-from staxbt.motion.kinematics import FetchArm
+from staxbt.motion.kinematics import OBJECT_LINKS, FetchArm
 from staxbt.motion.tool import working_pose
 
 WALL = [ShelfBox("wall", (0.40, -0.25, 0.0), (0.42, 0.25, 0.5))]
@@ -81,3 +81,34 @@ def test_arm_driven_into_the_ceiling_is_detected(arm: FetchArm) -> None:
 
 def test_arm_in_the_middle_of_the_shelf_is_clear(arm: FetchArm) -> None:
     assert arm.shelf_contact(_solve(arm, (0.0, -0.1, 0.2))) is None
+
+
+def _every_sphere_and_box(collider: ShelfCollider, poses: np.ndarray) -> tuple[str, str] | None:
+    """The first touching (sphere, box) pair by brute force: every sphere against every box."""
+    for i, (link, centre) in enumerate(zip(collider._sphere_link, collider._sphere_centres,
+                                           strict=True)):
+        c = poses[link][:3, :3] @ centre + poses[link][:3, 3]
+        for k in range(len(collider.box_names)):
+            gap = np.maximum(collider._lo[k] - c, 0.0) + np.maximum(c - collider._hi[k], 0.0)
+            if np.linalg.norm(gap) < collider._sphere_radii[i] + collider.margin:
+                return collider.link_names[link], collider.box_names[k]
+    return None
+
+
+def test_the_spheres_broad_phase_finds_what_testing_every_pair_finds(arm: FetchArm) -> None:
+    # Random joints, near the shelf's walls and objects as well as clear of them: the links'
+    # bounding spheres only skip what cannot touch, so the first contact is the same.
+    rng = np.random.default_rng(3)
+    boxes = list(shelf_boxes(DEFAULT.shelf, DEFAULT.sim.shelf_elevation)) + [
+        ShelfBox("object", (x - 0.05, y - 0.05, 0.0), (x + 0.05, y + 0.05, 0.15))
+        for x, y in rng.uniform((-0.35, -0.2), (0.35, 0.2), size=(6, 2))]
+    collider = arm.object_collider(boxes)
+    lo, hi = arm.limits.lower, arm.limits.upper
+    hits = 0
+    for _ in range(300):
+        q = rng.uniform(lo, hi)
+        poses = arm.poses_of(q, OBJECT_LINKS)
+        expected = _every_sphere_and_box(collider, poses)
+        assert collider._sphere_hit(poses) == expected
+        hits += expected is not None
+    assert 20 <= hits <= 280  # both kinds of pose were tried (29 touch)
