@@ -167,10 +167,8 @@ class ShelfCollider:
         frames = link_poses[owner]
         centres = np.einsum("nij,nj->ni", frames[:, :3, :3], self._sphere_centres[spheres])
         centres += frames[:, :3, 3]
-        lo, hi = self._lo[boxes], self._hi[boxes]
-        gap = np.maximum(lo[None] - centres[:, None], 0.0)
-        gap += np.maximum(centres[:, None] - hi[None], 0.0)
-        touching = _lengths(gap) < self._sphere_radii[spheres][:, None] + self.margin
+        distance = _box_distances(centres, self._lo[boxes], self._hi[boxes])
+        touching = distance < self._sphere_radii[spheres][:, None] + self.margin
         if not touching.any():
             return None
         i, k = np.argwhere(touching)[0]  # the first sphere, then box, as over all of them
@@ -180,9 +178,8 @@ class ShelfCollider:
         """(L, B): whether link l's bounding sphere reaches box b."""
         centres = np.einsum("lij,lj->li", link_poses[:, :3, :3], self._bound_centres)
         centres += link_poses[:, :3, 3]
-        gap = np.maximum(self._lo[None] - centres[:, None], 0.0)
-        gap += np.maximum(centres[:, None] - self._hi[None], 0.0)
-        return _lengths(gap) < self._bound_radii[:, None] + self.margin
+        reach = self._bound_radii[:, None] + self.margin
+        return _box_distances(centres, self._lo, self._hi) < reach
 
     def _box_hit(self, link_poses: np.ndarray) -> tuple[str, str] | None:
         if len(self._obb_half) == 0:
@@ -190,9 +187,7 @@ class ShelfCollider:
         frames = link_poses[self._obb_link] @ self._obb_poses
         rot, centre = frames[:, :3, :3], frames[:, :3, 3]
         # Broad phase: only pairs whose bounding spheres touch go through the exact test.
-        gap = np.maximum(self._lo[None] - centre[:, None], 0.0)
-        gap += np.maximum(centre[:, None] - self._hi[None], 0.0)
-        near = np.argwhere(_lengths(gap) < self._obb_bound)
+        near = np.argwhere(_box_distances(centre, self._lo, self._hi) < self._obb_bound)
         if len(near) == 0:
             return None
         m, k = near[:, 0], near[:, 1]
@@ -209,11 +204,13 @@ class ShelfCollider:
         i = int(np.argmax(touching))
         return self.link_names[self._obb_link[m[i]]], self.box_names[k[i]]
 
-    def _name(self, touching: np.ndarray, owner: np.ndarray) -> tuple[str, str] | None:
-        if not touching.any():
-            return None
-        i, k = np.argwhere(touching)[0]
-        return self.link_names[owner[i]], self.box_names[k]
+
+
+def _box_distances(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N, B): each point's distance to each axis-aligned box (0 inside it)."""
+    gap = np.maximum(lo[None] - points[:, None], 0.0)
+    gap += np.maximum(points[:, None] - hi[None], 0.0)
+    return _lengths(gap)
 
 
 def _lengths(v: np.ndarray) -> np.ndarray:
