@@ -63,6 +63,8 @@ class PlanningScene:
 def scene_from_belief(belief: Belief) -> PlanningScene:
     """Estimates of the visible objects, and as obstacles the seen target's bound and what the
     tool felt; hidden objects are unknown to it."""
+    obs = belief.observation
+    view = View(obs.depth, obs.segmentation)
     by_label = {o.label: o for o in belief.objects}
     ids = {o.label: o.id for o in belief.objects}
     # An object is a stack top only if nothing seen rests, or may rest, on it.
@@ -82,27 +84,25 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
         outer = o.outer if o.outer.z0 <= o.bottom else o.outer.with_z(o.bottom, o.outer.z1)
         out.append(PlanningObject(o.id, outer, o.inner, support, o.label not in resting,
                                   o.top_known and o.shape != "unknown", tuple(below),
-                                  _standing(belief, o), o.label))
-    obs = belief.observation
+                                  _standing(belief, o, view), o.label))
     # What certainly stands where nothing seen can be moved: the seen target, and whatever the
     # tool has met that no estimate explains (a hidden object it was blocked by).
     bound = belief.target_bound
     known = ([bound] if bound else []) + list(belief.felt)
     names = (["(target)"] if bound else []) + [f"(felt {k + 1})" for k in range(len(belief.felt))]
     return PlanningScene(tuple(out), tuple(known), tuple(names),
-                         view=View(obs.depth, obs.segmentation), redrawn=belief.redrawn,
+                         view=view, redrawn=belief.redrawn,
                          blocked=belief.blocked, moves=belief.moves)
 
 
-def _standing(belief: Belief, o: ObservedObject) -> tuple[int, int] | None:
+def _standing(belief: Belief, o: ObservedObject, view: View) -> tuple[int, int] | None:
     """The columns a policy takes ``o`` to cover where it stands: those it is seen in, or on a
     frame perception redrew, those its certain part is predicted in, as a move's are (the
     seen mask is wider than the certain part, so measured against the mask even a move of
     nothing would free columns)."""
     if not belief.redrawn:
         return o.columns
-    obs = belief.observation
-    return predicted_columns(View(obs.depth, obs.segmentation), o.label, o.inner, obs.camera)
+    return predicted_columns(view, o.label, o.inner, belief.observation.camera)
 
 
 def scene_from_state(state: ShelfState, columns: dict[str, tuple[int, int]] | None = None,

@@ -112,9 +112,9 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                                      restored.measured if restored else None,
                                      rays_past=not rectified, backs=backs))
     tracks = previous.tracks if previous else None
-    if tracks is not None and previous is not None and done is not None:
-        tracks = tracks.moved(_carried(previous, done.object_id), (done.dx, done.dy, done.dz))
     if config.perception.segmentation == "rgbd":
+        if tracks is not None and done is not None:
+            tracks = tracks.moved(_carried(previous, done.object_id), (done.dx, done.dy, done.dz))
         names, tracks = (tracks or Tracks()).assign(objects, segment_chroma(frame.rgb,
                                                                             frame.segmentation))
         objects = tuple(replace(o, id=names[o.label]) for o in objects)
@@ -171,13 +171,8 @@ def _carried(belief: Belief, object_id: str) -> set[str]:
     """``object_id`` and every object the belief has resting on it, however high."""
     ids = {o.label: o.id for o in belief.objects}
     out = {object_id}
-    grew = True
-    while grew:
-        grew = False
-        for o in belief.objects:
-            if o.id not in out and ids.get(o.support) in out:
-                out.add(o.id)
-                grew = True
+    while more := {o.id for o in belief.objects if ids.get(o.support) in out} - out:
+        out |= more
     return out
 
 
