@@ -20,10 +20,10 @@ import numpy as np
 
 from staxbt.config import CameraConfig, SensorConfig, ShelfConfig
 
-# Rotation taking camera-frame vectors to the shelf frame (columns: camera axes in shelf).
 #: staxbt's principal point less OpenCV's: OpenCV, ROS, librealsense and Foxglove put pixel
 #: (u, v)'s centre at (u, v), staxbt at (u + 0.5, v + 0.5).
 OPENCV_OFFSET = 0.5
+# Rotation taking camera-frame vectors to the shelf frame (columns: camera axes in shelf).
 R_SHELF_CAMERA = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
 Rotation = tuple[tuple[float, float, float], tuple[float, float, float],
                  tuple[float, float, float]]
@@ -96,7 +96,8 @@ class Camera:
 
     @property
     def intrinsics(self) -> np.ndarray:
-        """3x3 matrix K (OpenCV convention, pixels)."""
+        """3x3 matrix K in pixels, with staxbt's principal point (OpenCV's is
+        :data:`OPENCV_OFFSET` less)."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     @cached_property
