@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from staxbt.actions.generate import generate_actions
 from staxbt.actions.planning import scene_from_belief, scene_from_state
+from staxbt.actions.prediction import View, predicted_columns
 from staxbt.config import DEFAULT
 from staxbt.perception.belief import perceive
 from staxbt.policies import PolicyError, make_policy, parse_spec, policy_names
@@ -13,6 +16,8 @@ from staxbt.policies.darss import support_reduction
 from staxbt.policies.oracle import Planner, lower_bound
 from staxbt.render.camera import Camera
 from staxbt.render.renderer import target_visibility
+from staxbt.render.sensor import Sensor
+from staxbt.world.action import Action
 from staxbt.world.first_order import apply_action
 
 from helpers import box, generated, make_state, observe, target_at
@@ -159,12 +164,6 @@ def test_on_a_redrawn_frame_a_move_of_nothing_frees_no_support():
     # RGB-D segmentation under carmine: an object's seen mask is wider than its certain part,
     # from which a move's columns are predicted. Measured against the mask, a move by nothing
     # would score the difference; sigma_t reads the certain part's predicted columns instead.
-    from dataclasses import replace
-
-    from staxbt.actions.prediction import View, predicted_columns
-    from staxbt.render.sensor import Sensor
-    from staxbt.world.action import Action
-
     config = DEFAULT.with_overrides(sensor={"model": "carmine"},
                                     perception={"segmentation": "rgbd"})
     credited = 0.0

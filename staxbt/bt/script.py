@@ -356,7 +356,6 @@ class Program:
         return _condition(self.run(env), env)
 
 
-
 def _condition(value: Value, env: Environment) -> bool:
     if isinstance(value, str):
         return bool(_string_to_double(value, env.enums))

@@ -317,4 +317,3 @@ def attach_conditions(node: Behaviour, programs: Mapping[str, Program],
 
     node.tick = tick  # the instance's tick: parents and the tree call node.tick()
     node.on_halted = conditions.halted
-
