@@ -15,6 +15,7 @@ from staxbt.render.camera import (
     _as_rotation,
     from_quaternion,
     opening_problem,
+    opening_window,
     tilted,
 )
 from staxbt.render.raycast import cast_prism
@@ -180,3 +181,28 @@ def test_opening_problem_names_the_corner_a_camera_cannot_see() -> None:
     assert close is not None and "corner" in close and "outside the 320x240 image" in close
     behind = opening_problem(_posed((0.0, 0.40, 0.25), from_quaternion((0, 0, 1, 0))), SHELF)
     assert behind is not None and "behind the camera" in behind
+
+
+@pytest.mark.parametrize("camera", [LEVEL, HEAD, ASIDE], ids=["level", "head", "aside"])
+def test_a_cropped_camera_sees_what_the_same_pixels_of_the_whole_image_see(camera: Camera) -> None:
+    rows, cols = slice(37, 201), slice(12, 290)
+    part = camera.cropped(rows, cols)
+    depth = np.random.default_rng(3).uniform(0.5, 1.5, (camera.height, camera.width))
+    whole = camera.unproject(depth)
+    assert np.array_equal(part.unproject(depth[rows, cols]), whole[rows, cols])
+    u, v, d = camera.project(whole[rows, cols])
+    pu, pv, pd = part.project(whole[rows, cols])
+    assert np.allclose(pu, u - cols.start) and np.allclose(pv, v - rows.start)
+    assert np.array_equal(pd, d)
+
+
+@pytest.mark.parametrize("camera", [LEVEL, HEAD, ASIDE], ids=["level", "head", "aside"])
+def test_every_object_pixel_lies_inside_the_openings_window(camera: Camera) -> None:
+    # Perception segments and rectifies only this window: an object seen outside it is lost.
+    rows, cols = opening_window(camera, SHELF, 0)
+    inside = np.zeros((camera.height, camera.width), bool)
+    inside[rows, cols] = True
+    assert inside.mean() < 0.75  # the window leaves work out, or the test shows nothing
+    for scene in generated(16, 10, 41) + generated(6, 10, 42):
+        seen = render_state(scene.state, camera).segmentation > 0
+        assert seen.any() and not (seen & ~inside).any()

@@ -30,7 +30,7 @@ from scipy.sparse.csgraph import connected_components
 
 from staxbt.config import Config
 from staxbt.perception.pixels import channel_norm, label_means, median, planes_of
-from staxbt.render.camera import Camera
+from staxbt.render.camera import Camera, opening_window
 from staxbt.render.observation import segments, stable_order
 from staxbt.render.sensor import axial_sigma, depth_metres
 
@@ -44,10 +44,21 @@ SHELF_CHROMA = 0.05  # a pixel this close to the shelf's chromaticity may be the
 PLANE_BAND = 0.004  # m: the least tolerance of the shelf-plane test (sensor noise adds)
 JUMP = 0.012  # m: the least depth jump that separates neighbours
 SMALLEST = 40  # px: components smaller than this are specks (edge pixels), not objects
+WINDOW_MARGIN = 4  # px around the opening's box: the 3x3 filters' reach, and a pixel to spare
 
 
 def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, config: Config) -> np.ndarray:
     """Instance labels (H, W) int32 of one frame: 0 for the shelf, 1..K for objects."""
+    # Only the box around the opening can show an object: the rest of the image (half of it
+    # from the design's and the head's poses) is not worked on.
+    rows, cols = opening_window(camera, config.shelf, WINDOW_MARGIN)
+    labels = np.zeros(depth.shape[:2], np.int32)
+    labels[rows, cols] = _segment(rgb[rows, cols], depth[rows, cols], camera.cropped(rows, cols),
+                                  config)
+    return labels
+
+
+def _segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, config: Config) -> np.ndarray:
     z = depth_metres(depth)
     valid = np.isfinite(z)
     chroma = _chromaticity(rgb)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -169,6 +169,11 @@ class Camera:
         """Per-column x slope (W,) and per-row z slope (H,) of the centre rays (level)."""
         return self._column_slopes, self._row_slopes
 
+    def cropped(self, rows: slice, cols: slice) -> Camera:
+        """The camera of the image window ``[rows, cols]`` (unit steps): its pixels see what
+        the same pixels of the whole image see."""
+        return _cropped(self, rows.start, rows.stop, cols.start, cols.stop)
+
     def unproject(self, depth: np.ndarray) -> np.ndarray:
         """Depth image (H, W) to shelf-frame points (H, W, 3)."""
         dx, dy, dz = self.directions()
@@ -179,6 +184,13 @@ class Camera:
                                             self.position[2] + dz * depth)).transpose(1, 2, 0)
 
 
+@lru_cache(maxsize=16)
+def _cropped(camera: Camera, top: int, bottom: int, left: int, right: int) -> Camera:
+    # The same window of the same camera is one object, every frame: its rays are cached.
+    return Camera(right - left, bottom - top, camera.fx, camera.fy, camera.cx - left,
+                  camera.cy - top, camera.position, camera.rotation)
+
+
 def _scaled_sum(parts: list[np.ndarray], weights: np.ndarray) -> np.ndarray:
     """sum(w * p), skipping the zero weights (the level camera's matrix is mostly zeros)."""
     out = None
@@ -187,6 +199,19 @@ def _scaled_sum(parts: list[np.ndarray], weights: np.ndarray) -> np.ndarray:
             term = part * weight
             out = term if out is None else out + term
     return np.zeros_like(parts[0]) if out is None else out
+
+
+def opening_window(camera: Camera, shelf: ShelfConfig, margin: int) -> tuple[slice, slice]:
+    """Rows and columns of the image's box around the shelf opening, ``margin`` pixels wider
+    on each side (clipped to the image). From in front of the opening, whatever the camera sees
+    inside the shelf it sees through the opening: no object shows outside this box."""
+    corners = np.array([(x, shelf.depth / 2, z) for x in shelf.x_range
+                        for z in (0.0, shelf.height)])
+    u, v, _ = camera.project(corners)
+    return (slice(max(int(np.floor(v.min())) - margin, 0),
+                  min(int(np.ceil(v.max())) + margin, camera.height)),
+            slice(max(int(np.floor(u.min())) - margin, 0),
+                  min(int(np.ceil(u.max())) + margin, camera.width)))
 
 
 def opening_problem(camera: Camera, shelf: ShelfConfig) -> str | None:
