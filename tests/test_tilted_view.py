@@ -168,3 +168,47 @@ def test_rectifying_an_exact_head_frame_reproduces_the_level_render() -> None:
         error = error[np.isfinite(error)]
         assert len(error) >= 0.8 * agree.sum()
         assert np.median(error) < 1e-3, (scene.seed, float(np.median(error)))
+
+
+def _spread_everywhere(labels: np.ndarray, depth: np.ndarray, drawn: np.ndarray) -> np.ndarray:
+    """The label spreading of every hole, round by round, pixel by pixel (the reference)."""
+    from staxbt.perception.rectify import _ROUNDS
+
+    h, w = labels.shape
+    out = labels.copy()
+    near = np.where(drawn & np.isfinite(depth), depth, np.inf)
+    todo = {(r, c) for r in range(h) for c in range(w) if not drawn[r, c]}
+    for _ in range(_ROUNDS):
+        got = {}
+        for r, c in todo:
+            best, pick = np.inf, out[r, c]
+            for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+                if 0 <= r + dr < h and 0 <= c + dc < w and near[r + dr, c + dc] < best:
+                    best, pick = near[r + dr, c + dc], out[r + dr, c + dc]
+            got[r, c] = best, pick
+        for (r, c), (best, pick) in got.items():
+            out[r, c] = pick
+            if np.isfinite(best):
+                near[r, c] = best
+        todo = {p for p, (best, _) in got.items() if not np.isfinite(best)}
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_label_spreading_of_the_holes_near_objects_only_matches_spreading_every_hole(
+        seed: int) -> None:
+    from staxbt.perception.rectify import _spread_labels
+
+    rng = np.random.default_rng(seed)
+    h, w = 40, 60
+    labels = np.zeros((h, w), np.int32)
+    for k in range(1, 4):  # a few objects, among shelf pixels
+        r, c = rng.integers(0, h - 8), rng.integers(0, w - 8)
+        labels[r:r + rng.integers(2, 8), c:c + rng.integers(2, 8)] = k
+    # Large undrawn areas (as outside the frame's window) and scattered holes.
+    drawn = rng.random((h, w)) > 0.15
+    drawn[:, :rng.integers(5, 25)] = False
+    depth = np.where(labels > 0, 0.8, 1.2) + rng.uniform(0, 0.05, (h, w))
+    labels = np.where(drawn, labels, 0)
+    assert np.array_equal(_spread_labels(labels, depth, drawn),
+                          _spread_everywhere(labels, depth, drawn))

@@ -399,7 +399,13 @@ def _spread_labels(labels: np.ndarray, depth: np.ndarray, drawn: np.ndarray) -> 
     out = np.pad(labels, 1).ravel()
     near = np.pad(np.where(drawn & np.isfinite(depth), depth, np.inf), 1,
                   constant_values=np.inf).ravel()
-    holes = np.flatnonzero(~drawn.ravel())  # a few of the view's pixels
+    # Only a hole within _ROUNDS steps of an object's pixel can take its label, by a chain of
+    # holes within twice that: the holes farther out (most of them, where nothing of the frame
+    # was drawn) stay the shelf's, and spreading them would change nothing nearer.
+    reach = 2 * (2 * _ROUNDS) + 1
+    near_object = cv2.dilate((drawn & (labels > 0)).astype(np.uint8),
+                             np.ones((reach, reach), np.uint8)).astype(bool)
+    holes = np.flatnonzero((near_object & ~drawn).ravel())
     todo = (holes // w + 1) * (w + 2) + holes % w + 1
     offsets = [dr * (w + 2) + dc for dr, dc in _FOUR]
     for _ in range(_ROUNDS):
