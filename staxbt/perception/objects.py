@@ -423,24 +423,25 @@ def _classify(xy: np.ndarray, config: Config,
     """
     if len(xy) < 3 or fitted in ("ambiguous", "empty"):
         return "ambiguous", (0.0, 0.0, 0.0)
+    if fitted == "cuboid":  # a cuboid's estimate reads no circle
+        return "cuboid", (0.0, 0.0, 0.0)
     x, y = xy[:, 0], xy[:, 1]
-    off_front = np.abs(y - y.max())
-    res_box = min(float(np.max(np.minimum(off_front, np.abs(x - side))))
-                  for side in (x.min(), x.max()))
+    if fitted is None:
+        off_front = np.abs(y - y.max())
+        res_box = min(float(np.max(np.minimum(off_front, np.abs(x - side))))
+                      for side in (x.min(), x.max()))
+        if res_box <= config.perception.exact_fit:
+            return "cuboid", (0.0, 0.0, 0.0)
     a = np.c_[2 * x, 2 * y, np.ones_like(x)]
     sol, *_ = np.linalg.lstsq(a, x**2 + y**2, rcond=None)
     cx, cy = float(sol[0]), float(sol[1])
     r2 = float(sol[2]) + cx**2 + cy**2
     r = float(np.sqrt(r2)) if r2 > 0 else np.inf
+    if fitted == "cylinder":
+        return ("cylinder" if r2 > 0 else "ambiguous"), (cx, cy, r)
     res_circle = float(np.max(np.abs(np.hypot(x - cx, y - cy) - r))) if r2 > 0 else np.inf
     exact = config.perception.exact_fit
     r_lo, r_hi = config.objects.cylinder_radius
-    if fitted == "cuboid" or (fitted == "cylinder" and r2 <= 0):
-        return "cuboid" if fitted == "cuboid" else "ambiguous", (cx, cy, r)
-    if fitted == "cylinder":
-        return "cylinder", (cx, cy, r)
-    if res_box <= exact:
-        return "cuboid", (cx, cy, r)
     if res_circle <= exact and res_box > 2 * res_circle and 0.5 * r_lo <= r <= 1.5 * r_hi:
         return "cylinder", (cx, cy, r)
     return "ambiguous", (cx, cy, r)
