@@ -294,3 +294,15 @@ def test_a_noisy_trial_is_the_same_on_every_run():
     assert [r.action for r in first.records] == [r.action for r in again.records]
     assert first.final_visibility == again.final_visibility
     assert first.true_success is not None and first.true_success == again.true_success
+
+
+def test_the_circle_fits_three_by_three_solve_matches_numpys_and_refuses_a_singular_one() -> None:
+    from staxbt.perception.depth import _solve3
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        m, b = rng.normal(size=(3, 3)), rng.normal(size=3)
+        assert np.allclose(_solve3(m, b), np.linalg.solve(m, b), rtol=1e-9, atol=1e-9)
+    line = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.5, 1.0, 1.5]])  # rank one
+    assert _solve3(line, np.ones(3)) is None
+    assert _solve3(np.eye(3) * 1e-9, np.ones(3)) == pytest.approx([1e9] * 3)  # scale-free

@@ -392,8 +392,11 @@ def _fit_circle(col: _Columns, cam: Camera,
     slope = cam.column_slope(col.u)
     x, y = px + slope * col.depth, py - col.depth
     w = 1.0 / col.error**2
-    a = np.c_[2 * x, 2 * y, np.ones_like(x)] * np.sqrt(w)[:, None]
-    sol, *_ = np.linalg.lstsq(a, (x * x + y * y) * np.sqrt(w), rcond=None)
+    a = np.empty((len(x), 3))
+    a[:, 0], a[:, 1], a[:, 2] = 2 * x, 2 * y, 1.0
+    sol = _solve3(a.T @ (a * w[:, None]), a.T @ (w * (x * x + y * y)))
+    if sol is None:  # the points on a line: no circle
+        return None
     r2 = sol[2] + sol[0] ** 2 + sol[1] ** 2
     if not r2 > 0:
         return None
@@ -406,11 +409,11 @@ def _fit_circle(col: _Columns, cam: Camera,
         # dt/dp = -(df/dp) / (df/dt) by implicit differentiation.
         ex, ey = px - p[0] + slope * pred, py - p[1] - pred
         dfdt = 2 * (slope * ex - ey)
-        jac = -np.stack([-2 * ex, -2 * ey, np.full_like(ex, -2 * p[2])], axis=1) / dfdt[:, None]
-        lhs = jac.T @ (jac * w[:, None])
-        try:
-            step = np.linalg.solve(lhs, jac.T @ (w * (col.depth - pred)))
-        except np.linalg.LinAlgError:
+        jac = np.empty((len(ex), 3))
+        jac[:, 0], jac[:, 1], jac[:, 2] = ex, ey, p[2]
+        jac *= (2.0 / dfdt)[:, None]
+        step = _solve3(jac.T @ (jac * w[:, None]), jac.T @ (w * (col.depth - pred)))
+        if step is None:
             return None
         p = p + step
         if np.abs(step).max() < 1e-5:  # converged to a hundredth of a millimetre
@@ -424,6 +427,21 @@ def _fit_circle(col: _Columns, cam: Camera,
     if keep.sum() < 0.8 * len(res):
         return None
     return float(res[keep] @ res[keep] / max(int(keep.sum()) - 3, 1)), p
+
+
+def _solve3(m: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """x with m x = b for a 3x3 m by Cramer's rule (None when m is singular to working
+    precision): ``np.linalg.solve``'s overhead is most of a circle fit's time."""
+    (a, b_, c), (d, e, f), (g, h, i) = m.tolist()
+    r0, r1, r2 = b.tolist()
+    co = (e * i - f * h, f * g - d * i, d * h - e * g)
+    det = a * co[0] + b_ * co[1] + c * co[2]
+    scale = max(abs(a), abs(b_), abs(c), abs(d), abs(e), abs(f), abs(g), abs(h), abs(i))
+    if not abs(det) > 1e-13 * scale ** 3:
+        return None
+    return np.array([r0 * co[0] + r1 * (c * h - b_ * i) + r2 * (b_ * f - c * e),
+                     r0 * co[1] + r1 * (a * i - c * g) + r2 * (c * d - a * f),
+                     r0 * co[2] + r1 * (b_ * g - a * h) + r2 * (a * e - b_ * d)]) / det
 
 
 def _circle_entry(p: np.ndarray, slope: np.ndarray, px: float, py: float,
