@@ -10,7 +10,8 @@ inverse kinematics along every straight segment, times it with ruckig and checks
    outer prisms: never hidden truth; the tool's own contacts are the physics'). The
    path's first pose is solved from the current joint state, and if the path cannot be
    followed from that solution, from other seeds (home, home mirrored, fixed seeds): up to
-   :data:`MAX_START_ATTEMPTS` distinct starting solutions.
+   :data:`MAX_START_ATTEMPTS` distinct starting solutions, and no more once the path meets a
+   point where IK from none of the seeds finds a solution (every start would end there).
 2. Between knots the joints follow a shape-preserving cubic (PCHIP) in path length; the tool's
    pose at every knot midpoint is checked by forward kinematics, and where it strays from the
    line by more than :data:`INTERPOLATION_TOLERANCE` an IK knot is added there, so the
@@ -133,10 +134,12 @@ class _Piece:
 class _PlanError(Exception):
     """Internal: carries a KinematicFailure out of the nested search (never leaves here)."""
 
-    def __init__(self, failure: KinematicFailure, progress: float) -> None:
+    def __init__(self, failure: KinematicFailure, progress: float,
+                 unsolved: np.ndarray | None = None) -> None:
         super().__init__(failure.describe())
         self.failure = failure
         self.progress = progress  # segments completed plus the fraction of the failing one
+        self.unsolved = unsolved  # the path point IK found no solution at, if that was it
 
 
 # --- public API --------------------------------------------------------------------------
@@ -165,6 +168,8 @@ def plan(action: Action, obj: ShelfObject, arm: FetchArm, config: Config = DEFAU
         except _PlanError as failed:
             if best is None or failed.progress > best.progress:
                 best = failed
+            if failed.unsolved is not None and not _solvable(arm, failed.unsolved, start_q):
+                break  # every path passes there, and no seed reaches it: no start will
     if best is None:
         why = f" (the first: {rejected[0]})" if rejected else ""
         return KinematicFailure(segments[0].name, "no collision-free IK solution for the entry "
@@ -281,7 +286,10 @@ def _track(segment: Segment, q: np.ndarray, arm: FetchArm, config: Config,
         reason, nxt = _knot(segment, s[k], qs, arm, checks)
         if reason is not None:
             position = start + (end - start) * (s[k] / length)
-            raise _failure(segment, f"{reason} at {_fmt(position)}", s[k], position, config)
+            error = _failure(segment, f"{reason} at {_fmt(position)}", s[k], position, config)
+            if reason == _NO_IK:
+                error.unsolved = position
+            raise error
         qs.append(nxt)
     return _refine(segment, s, np.array(qs), arm, config)
 
@@ -296,12 +304,21 @@ def _knot(segment: Segment, s_k: float, history: list[np.ndarray], arm: FetchArm
     guess = 2 * last - history[-2] if len(history) > 1 else last
     q = arm.ik(working_pose(position), np.clip(guess, arm.limits.lower, arm.limits.upper))
     if q is None:
-        return "no IK solution", None
+        return _NO_IK, None
     if np.max(np.abs(q - last)) > MAX_KNOT_JOINT_STEP:
         return "the arm would jump between IK branches (near a singularity)", None
     if checks is not None and (contact := checks.contact(q)) is not None:
         return contact, None
     return None, q
+
+
+_NO_IK = "no IK solution"
+
+
+def _solvable(arm: FetchArm, position: np.ndarray, start_q: np.ndarray) -> bool:
+    """Whether IK finds the working pose at ``position`` from any of the arm's seeds."""
+    pose = working_pose(position)
+    return any(arm.ik(pose, seed) is not None for seed in arm.seeds(start_q))
 
 
 def _failure(segment: Segment, reason: str, s: float, position: np.ndarray,

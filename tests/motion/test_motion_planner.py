@@ -130,3 +130,32 @@ def test_reset_from_outside_goes_straight_home(arm: FetchArm) -> None:
     assert [s.name for s in reset.segments] == ["home"]
     assert np.allclose(reset.joints.q[0], start) and np.allclose(reset.final_q, arm.home)
     _assert_feasible(reset, arm)
+
+
+def test_a_pose_no_seed_reaches_ends_the_search_over_start_solutions(arm: FetchArm,
+                                                                    monkeypatch) -> None:
+    # Every start solution's path must pass a point out of reach: tracking it from the other
+    # starts (up to six, each tens of IK knots) would end there again. A point some seed
+    # reaches (the tracking from one start lost it) lets the next start try.
+    import staxbt.motion.planner as planner
+
+    ends = []
+    real = planner._plan_from
+
+    def tracked(*args):
+        try:
+            return real(*args)
+        except planner._PlanError as failed:
+            ends.append(failed.unsolved)
+            raise
+
+    monkeypatch.setattr(planner, "_plan_from", tracked)
+    far = Action("rearrange", "box", dx=2.0, lift_z=0.13, place_z=0.13, q=(0.0, 0.0, 0.12))
+    failure = plan(far, BOX, arm, DEFAULT)
+    assert isinstance(failure, KinematicFailure) and "no IK solution" in failure.reason
+    assert 1 <= len(ends) < planner.MAX_START_ATTEMPTS
+    assert ends[-1] is not None and not planner._solvable(arm, ends[-1], arm.home)
+    assert all(p is None or planner._solvable(arm, p, arm.home) for p in ends[:-1])
+    assert np.allclose(failure.position, ends[-1])
+    ends.clear()
+    assert isinstance(plan(PUSH, BOX, arm, DEFAULT), MotionPlan) and ends == []
