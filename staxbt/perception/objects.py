@@ -170,23 +170,30 @@ def _column_points(s: _Segment, z_top: float, level: float) -> np.ndarray:
     return s.points[keep][:, :2]
 
 
-def _nearer_neighbours(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
-                       margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """For each picked pixel: is its neighbour (dr, dc) nearer (or off the image), and whose."""
+def _nearer_neighbours(s: _Segment, picks: tuple[np.ndarray, ...], obs: Observation,
+                       steps: tuple[tuple[int, int], ...],
+                       margins: tuple[float, ...]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For each picked pixel of each pick, with its own (dr, dc) step and margin: is its
+    neighbour there nearer (or off the image), and whose. All picks in one pass: each is a
+    few dozen pixels, and a pass per pick is mostly numpy's overhead."""
     h, w = obs.depth.shape
-    rows, cols = s.rows[pick] + dr, s.cols[pick] + dc
+    at = [np.flatnonzero(p) for p in picks]
+    sizes = [len(i) for i in at]
+    index = np.concatenate(at)
+    rows = s.rows[index] + np.repeat([d for d, _ in steps], sizes)
+    cols = s.cols[index] + np.repeat([d for _, d in steps], sizes)
     inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
     r, c = np.where(inside, rows, 0), np.where(inside, cols, 0)
-    nearer = ~inside | (obs.depth[r, c] < s.depth[pick] - margin)
-    return nearer, np.where(inside, obs.segmentation[r, c], -1)
+    nearer = ~inside | (obs.depth[r, c] < s.depth[index] - np.repeat(margins, sizes))
+    labels = np.where(inside, obs.segmentation[r, c], -1)
+    bounds = np.cumsum(sizes)[:-1]
+    return list(zip(np.split(nearer, bounds), np.split(labels, bounds), strict=True))
 
 
-def _occluded(s: _Segment, pick: np.ndarray, obs: Observation, dr: int, dc: int,
-              margin: float, evidence: int = 1) -> bool:
+def _occluded(nearer: np.ndarray, evidence: int = 1) -> bool:
     """Whether fewer than ``evidence`` picked pixels have a clearly farther neighbour on that
     side: then the edge there is nowhere in view (a box's edge seen against the background in
     one row bounds it in every row; a neighbour at about the same depth may hide it)."""
-    nearer, _ = _nearer_neighbours(s, pick, obs, dr, dc, -margin)
     return int((~nearer).sum()) < min(evidence, len(nearer))
 
 
@@ -340,11 +347,13 @@ class _Occlusion:
     """Which sides of a segment border a nearer object (what lies beyond them is unseen)."""
 
     def __init__(self, s: _Segment, obs: Observation, margin: float, evidence: int = 1) -> None:
-        self.left = _occluded(s, _row_extreme(s, low=True), obs, 0, -1, margin, evidence)
-        self.right = _occluded(s, _row_extreme(s, low=False), obs, 0, 1, margin, evidence)
-        self.top = _occluded(s, _col_extreme(s, low=True), obs, -1, 0, margin, evidence)
-        bottom = _col_extreme(s, low=False)
-        nearer, labels = _nearer_neighbours(s, bottom, obs, 1, 0, margin)
+        # Left, right and top: a neighbour farther by the margin shows the edge; below, one
+        # nearer by it stands in front.
+        (left, _), (right, _), (top, _), (nearer, labels) = _nearer_neighbours(
+            s, (_row_extreme(s, low=True), _row_extreme(s, low=False),
+                _col_extreme(s, low=True), _col_extreme(s, low=False)),
+            obs, ((0, -1), (0, 1), (-1, 0), (1, 0)), (-margin, -margin, -margin, margin))
+        self.left, self.right, self.top = (_occluded(n, evidence) for n in (left, right, top))
         self.bottom = bool(nearer.any())
         self.below = frozenset(int(v) for v in labels[nearer])  # what is just in front below
 

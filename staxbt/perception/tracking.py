@@ -92,7 +92,7 @@ def _cost(found: tuple[np.ndarray, np.ndarray], track: Track) -> float:
 
 def segment_chroma(rgb: np.ndarray, segmentation: np.ndarray) -> dict[int, np.ndarray]:
     """Each label's mean chromaticity (r, g, b shares of its pixels' mean colour)."""
-    flat = segmentation.ravel()
+    flat = segmentation.ravel().astype(np.intp, copy=False)  # once, not once per bincount
     n = int(flat.max()) + 1
     sums = np.stack([np.bincount(flat, plane, n) for plane in planes_of(rgb)], axis=1)
     return {label: sums[label] / max(sums[label].sum(), 1.0) for label in range(1, n)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from staxbt.render.camera import Camera
-from staxbt.render.renderer import render_state, state_labels, target_pixel_count
+from staxbt.render.renderer import SHELF_LABEL, render_state, state_labels, target_pixel_count
 from staxbt.world.state import ShelfState
 
 
@@ -61,10 +61,15 @@ def without_segmentation(obs: Observation) -> Observation:
 
 
 def segments(segmentation: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """Each label of a segmentation image with its pixels' rows and columns, the pixels in
-    raster order (row by row, columns ascending), labels ascending."""
+    """Each object label of a segmentation image (not the shelf's) with its pixels' rows and
+    columns, the pixels in raster order (row by row, columns ascending), labels ascending."""
     flat = segmentation.ravel()
-    order = stable_order(flat)
+    # Only the objects' pixels are sorted: the shelf is most of a frame, and no caller
+    # wants its pixels.
+    at = np.flatnonzero(flat != SHELF_LABEL)
+    if not len(at):
+        return
+    order = at[stable_order(flat[at])]
     bounds = np.flatnonzero(np.diff(flat[order])) + 1
     for chunk in np.split(order, bounds):
         rows, cols = np.divmod(chunk, segmentation.shape[1])
