@@ -31,10 +31,10 @@ from staxbt.perception.rectify import (
     rectify,
     seen_backs,
 )
-from staxbt.perception.segmentation import WINDOW_MARGIN, segment
+from staxbt.perception.segmentation import segment
 from staxbt.perception.tracking import Tracks, segment_chroma
 from staxbt.perception.visibility import target_mask, target_segments, visibility
-from staxbt.render.camera import Camera, opening_window
+from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism, collide
@@ -202,15 +202,15 @@ def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config, boo
                       labels={}, target_label=None, target_pixels_alone=None)
     view = Camera.from_config(config.camera)
     rectified = needs_rectifying(obs.camera, view)
+    backs = seen_backs(obs, obs.segmentation, config.sensor) if rectified else {}
     if rectified:
-        # Drawn from the box around the opening only: nothing else of the frame lands inside
-        # the shelf, and the rest is half the work.
-        seen = obs.window(*opening_window(obs.camera, config.shelf, WINDOW_MARGIN))
-        backs = seen_backs(seen, seen.segmentation, config.sensor)
-        obs = replace(rectify(seen, seen.segmentation, view, config.sensor), labels=obs.labels,
+        # The whole frame, not only the box around the opening that segmentation works on:
+        # the shelf's panel drawn around the opening is part of what depth restoration reads
+        # the frame's depth scale from. Without it restored depths moved by a tenth of a
+        # millimetre on `carmine` head frames, and that was enough to turn the REVEAL trial of
+        # tests/test_head_run.py into a failure.
+        obs = replace(rectify(obs, obs.segmentation, view, config.sensor), labels=obs.labels,
                       target_label=obs.target_label)
-    else:
-        backs = {}
     if rectified or config.perception.segmentation == "rgbd":
         # Neither frame is exact any more (resampled, or cut by a segmenter that can miss an
         # edge by a pixel): perception restores it, as it does a real camera's.

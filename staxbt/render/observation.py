@@ -36,13 +36,6 @@ class Observation:
     target_label: int | None = None
     target_pixels_alone: int | None = None
 
-    def window(self, rows: slice, cols: slice) -> Observation:
-        """The frame's pixels ``[rows, cols]``, seen by the camera of that window (the counts
-        and names of the whole frame kept)."""
-        return replace(self, rgb=self.rgb[rows, cols], depth=self.depth[rows, cols],
-                       segmentation=self.segmentation[rows, cols],
-                       camera=self.camera.cropped(rows, cols))
-
 
 def observe_state(state: ShelfState, camera: Camera) -> Observation:
     """Render a simulated observation of ``state``."""
