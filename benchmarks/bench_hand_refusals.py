@@ -40,7 +40,7 @@ def _true_hit(robot: SimRobot, reach: ReachFilter, belief: Belief, action) -> bo
     others = tuple(ShelfBox.of_prism(o.id, o.prism)
                    for o in robot.true_state().all_objects() if o.id != moved)
     segments = tool_path(action, estimate(belief, action.object_id), reach.config)
-    tcps, _ = path_samples(segments)
+    tcps, _ = path_samples(segments, reach.config.motion.ik_step)
     tool = {("bluction_link", b.name) for b in others}
     return reach.hand.first_hit(tcps, others, skip=tool) is not None
 

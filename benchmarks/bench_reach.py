@@ -65,7 +65,7 @@ def main() -> None:
             reasons["hand against the shelf" if is_hand else "IK and the other links"] += 1
             if is_hand:
                 hand_refusals += 1
-                tcps, _ = path_samples(tool_path(executed, obj, config))
+                tcps, _ = path_samples(tool_path(executed, obj, config), config.motion.ik_step)
                 found_by_filter += hand.first_hit(tcps, shelf) is not None
     total = sum(kinds.values())
     print(f"{args.shelves} generated {args.objects}-object shelves, {total} actions the "

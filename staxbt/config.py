@@ -300,6 +300,27 @@ class MotionConfig:
     tool_max_jerk: float = 4.0  # m/s^3
     sample_period: float = 0.02  # s, trajectory sampling
     approach_distance: float = 0.10  # m, standoff in front of the first contact
+    # The tool's path (staxbt.motion.path), in metres.
+    push_gap: float = 0.005  # the blade is inserted this far from the face it will push
+    push_backoff: float = 0.005  # after the push, the blade moves this far off the face
+    back_wall_clearance: float = 0.005  # the tool's tip stays this far from the back wall
+    back_face_margin: float = 0.005  # a pushing blade's tip reaches at most this far behind
+    # The cup travels this far above a top face before it touches it and after it leaves it:
+    # the tool (5.5 cm from the cup's face to the top of the shaft) then stays as low as it
+    # can in the corridor above the object that [actions] tool_clearance keeps free.
+    contact_gap: float = 0.01
+    # The planner (staxbt.motion.planner); the hand check before ranking
+    # (staxbt.motion.hand) samples the tool's path at the same ik_step.
+    ik_step: float = 0.01  # m of path length between IK knots
+    max_knot_joint_step: float = 0.25  # rad: a larger jump between knots is a branch switch
+    # (m, rad): where the joint spline strays this far off the line at a knot midpoint, an
+    # IK knot is added there, at most max_refinements rounds.
+    interpolation_tolerance: tuple[float, float] = (5e-4, math.radians(0.25))
+    max_refinements: int = 3
+    max_retimes: int = 4  # slower retimings of a segment before its joint speeds count as unmet
+    vacuum_dwell: float = 0.3  # s the tool holds still while the vacuum builds up or releases
+    max_start_attempts: int = 6  # distinct first-pose IK solutions a path is tracked from
+    transit_check_step: float = 0.05  # rad: largest joint motion between transit checks
     # foss refuses, as kinematic failures, the actions the Fetch arm cannot execute (the sim
     # robot's own IK and planner), so that both robots agree on what is reachable. Off by
     # default: the paper's first-order experiments have no arm.
@@ -586,8 +607,10 @@ def validate(config: Config, source: str = "config") -> None:
         fail("[policy] mcts_root_sampling", "must be 'stratified' or 'uniform'")
     if config.policy.mcts_child_sampling not in ("uniform", "support"):
         fail("[policy] mcts_child_sampling", "must be 'uniform' or 'support'")
-    for name in ("tool_max_velocity", "tool_max_acceleration", "tool_max_jerk", "sample_period"):
+    for name in ("tool_max_velocity", "tool_max_acceleration", "tool_max_jerk", "sample_period",
+                 "ik_step", "max_knot_joint_step", "vacuum_dwell", "transit_check_step"):
         positive("motion", name)
+    _validate_motion(config.motion, fail)
     for name in ("timestep", "step_chunk", "base_speed", "suction_force", "suction_break",
                  "done_tolerance", "knock_distance", "topple_angle"):
         positive("sim", name)
@@ -610,6 +633,21 @@ def validate(config: Config, source: str = "config") -> None:
 
 
 Fail = typing.Callable[..., typing.NoReturn]
+
+
+def _validate_motion(m: MotionConfig, fail: Fail) -> None:
+    for name in ("push_gap", "push_backoff", "back_wall_clearance", "back_face_margin",
+                 "contact_gap"):
+        value = getattr(m, name)
+        if not (math.isfinite(value) and 0 <= value <= 0.05):
+            fail(f"[motion] {name}", f"must lie in [0, 0.05] m, got {value}")
+    if not all(v > 0 and math.isfinite(v) for v in m.interpolation_tolerance):
+        fail("[motion] interpolation_tolerance", "must be [metres, radians], both positive, got "
+             f"{list(m.interpolation_tolerance)}")
+    for name, least in (("max_refinements", 0), ("max_retimes", 0), ("max_start_attempts", 1)):
+        value = getattr(m, name)
+        if not isinstance(value, int) or isinstance(value, bool) or value < least:
+            fail(f"[motion] {name}", f"must be a whole number of at least {least}, got {value}")
 
 
 def _validate_fetch(config: Config, fail: Fail) -> None:

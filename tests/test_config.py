@@ -74,6 +74,10 @@ def test_partial_toml_keeps_defaults(tmp_path):
     ("[sim]\nobject_friction = [0.2, 0.5]\n", "[sim] object_friction"),
     ("[sim]\nsuction_force = 0\n", "[sim] suction_force"),
     ("[motion]\nfoss_reach = 'yes'\n", "[motion] foss_reach"),
+    ("[motion]\nik_step = 0\n", "[motion] ik_step"),
+    ("[motion]\npush_gap = -0.001\n", "[motion] push_gap"),
+    ("[motion]\nmax_start_attempts = 0\n", "[motion] max_start_attempts"),
+    ("[motion]\ninterpolation_tolerance = [0.001, 0.0]\n", "[motion] interpolation_tolerance"),
 ])
 def test_invalid_config_names_the_field(tmp_path, text, fragment):
     path = tmp_path / "bad.toml"

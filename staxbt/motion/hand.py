@@ -7,7 +7,7 @@ itself — stand at the same offsets from the TCP whatever joints the IK chooses
 in place. Whether these links meet the shelf or an object along a tool path is therefore a
 question about the path alone, answered without any IK: the cheap check a policy's actions can
 be filtered with before ranking (:func:`staxbt.robots.reach.reach_filter`), exact at the same
-places the planner checks (IK knots every :data:`staxbt.motion.planner.IK_STEP`).
+places the planner checks (IK knots every ``[motion] ik_step``).
 
 In the working orientation every box of these links is axis-aligned in the shelf frame (the
 rotation is a signed permutation), so each check is spheres and boxes against boxes.
@@ -27,7 +27,6 @@ from staxbt.motion.collision import COLLISION_MARGIN, LinkGeometry, ShelfBox
 from staxbt.motion.path import Segment
 
 HAND_LINKS = ("wrist_flex_link", "wrist_roll_link", "gripper_link", "bluction_link")
-SAMPLE_STEP = 0.01  # m of path between checked TCP positions: the planner's IK_STEP
 
 
 @dataclass(frozen=True)
@@ -118,10 +117,9 @@ def _first(hit: np.ndarray, owner: np.ndarray) -> tuple[int, int, int] | None:
     return int(s), int(owner[p]), int(k)
 
 
-def path_samples(segments: Sequence[Segment], step: float = SAMPLE_STEP,
-                 ) -> tuple[np.ndarray, list[str]]:
+def path_samples(segments: Sequence[Segment], step: float) -> tuple[np.ndarray, list[str]]:
     """TCP positions along ``segments`` every ``step`` of path length (each segment's ends
-    included), and the segment each lies in."""
+    included; the planner's ``[motion] ik_step``), and the segment each lies in."""
     points, names = [], []
     for segment in segments:
         start, end = np.array(segment.start), np.array(segment.end)

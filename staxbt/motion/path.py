@@ -6,16 +6,17 @@ positions. Every path starts and ends at an **entry pose** in front of the openi
 (``approach_distance`` outside it, at the height the tool works at), and the tool enters and
 leaves the shelf along ±y.
 
-A push (the blade beside the object's side face, at ``ActionConfig.push_height`` above its bottom,
-its middle level with the middle of the face, but its tip never more than :data:`BACK_FACE_MARGIN`
-behind the object's back face: a blade longer than the object is deep would otherwise reach behind
-it and sweep along whatever stands there, which the first-order model never checks):
+A push (the blade beside the object's side face, at ``ActionConfig.push_height`` above its
+bottom, its middle level with the middle of the face, but its tip never more than ``[motion]
+back_face_margin`` behind the object's back face: a blade longer than the object is deep would
+otherwise reach behind it and sweep along whatever stands there, which the first-order model
+never checks):
 
 - approach: from the entry pose to a standoff ``approach_distance`` in front of the insertion
   point;
-- insert: into the shelf, the blade's face :data:`PUSH_GAP` short of the side face;
+- insert: into the shelf, the blade's face ``push_gap`` short of the side face;
 - push: along x by ``|dx|`` plus that gap, so the object ends ``dx`` from where it was;
-- back off: :data:`PUSH_BACKOFF` away from the face, so the blade does not drag the object
+- back off: ``push_backoff`` away from the face, so the blade does not drag the object
   along as it leaves;
 - retract: back out along +y to the entry pose.
 
@@ -24,13 +25,13 @@ and a release, the moves :func:`staxbt.world.first_order.suction_path` checks). 
 the top face at the action's ``q``; ``lift_z`` and ``place_z`` are the cup's heights while the
 object is carried out and in:
 
-- approach: from the entry pose, :data:`CONTACT_GAP` above the top face, to above ``q``;
+- approach: from the entry pose, ``contact_gap`` above the top face, to above ``q``;
   contact: down onto it; vacuum on (a dwell, no motion);
 - lift: to ``lift_z``; pull out: along +y until the object's back clears the opening by
   ``pull_out_margin``; translate: by dx in x and to ``place_z``, outside the shelf; push in:
   along -y to the destination (dy); lower: until the top is ``dz`` from where it was (the
   estimate of where it meets its support);
-- vacuum off (a dwell); rise: straight up :data:`CONTACT_GAP` off the top face, so the
+- vacuum off (a dwell); rise: straight up ``contact_gap`` off the top face, so the
   cup does not drag the released object over as it leaves (in physics it would topple a tall
   one); retract: back out along +y to the entry pose.
 """
@@ -50,16 +51,6 @@ from staxbt.world.objects import ShelfObject
 
 SegmentMode = Literal["line", "dwell"]
 Point = tuple[float, float, float]
-
-# TODO(config): move to MotionConfig
-PUSH_GAP = 0.005  # m: the blade is inserted this far from the face it will push
-PUSH_BACKOFF = 0.005  # m: the back off moves the blade this far off the face
-BACK_WALL_CLEARANCE = 0.005  # m: the tool's tip stays this far from the back wall
-BACK_FACE_MARGIN = 0.005  # m: a pushing blade's tip reaches at most this far behind the object
-# The cup travels this far above a top face before it touches it and after it leaves it: the
-# tool (5.5 cm from the cup's face to the top of the shaft) then stays as low as it can in the
-# corridor above the object that the first-order model keeps free (ActionConfig.tool_clearance).
-CONTACT_GAP = 0.01  # m
 
 
 @dataclass(frozen=True)
@@ -105,16 +96,17 @@ def push_path(action: Action, obj: ShelfObject, config: Config,
     # the object's depth along; the TCP follows from the tool's geometry. Then keep the tip
     # off what stands behind the object and off the back wall.
     height = bottom + config.actions.push_height(obj.height)
-    point = np.array([face - sign * (tool.half_width + PUSH_GAP), y, height])
+    m = config.motion
+    point = np.array([face - sign * (tool.half_width + m.push_gap), y, height])
     tcp = point - tcp_offset_in_shelf(tool.push_point)
-    behind_limit = y - obj.size[1] / 2 - BACK_FACE_MARGIN + tool.tip_overhang
-    back_limit = -config.shelf.depth / 2 + tool.tip_overhang + BACK_WALL_CLEARANCE
+    behind_limit = y - obj.size[1] / 2 - m.back_face_margin + tool.tip_overhang
+    back_limit = -config.shelf.depth / 2 + tool.tip_overhang + m.back_wall_clearance
     tcp[1] = max(tcp[1], behind_limit, back_limit)
     contact = as_point(tcp)
     standoff = as_point(tcp + np.array([0.0, config.motion.approach_distance, 0.0]))
     entry = (contact[0], max(entry_y(config), standoff[1]), contact[2])
-    pushed = as_point(tcp + np.array([sign * (abs(action.dx) + PUSH_GAP), 0.0, 0.0]))
-    off = (pushed[0] - sign * PUSH_BACKOFF, pushed[1], pushed[2])
+    pushed = as_point(tcp + np.array([sign * (abs(action.dx) + m.push_gap), 0.0, 0.0]))
+    off = (pushed[0] - sign * m.push_backoff, pushed[1], pushed[2])
     retreat = (off[0], entry[1], off[2])
     return [
         Segment("approach", entry, standoff, vacuum=False),
@@ -133,7 +125,7 @@ def suction_path(action: Action, obj: ShelfObject, config: Config) -> list[Segme
         raise ValueError(f"the suction cup at ({qx:+.3f}, {qy:+.3f}) misses the top face of "
                          f"{obj.id}")
     grasp = (qx, qy, obj.top)
-    above = (qx, qy, obj.top + CONTACT_GAP)
+    above = (qx, qy, obj.top + config.motion.contact_gap)
     entry = (qx, entry_y(config), above[2])
     lifted = (qx, qy, action.lift_z)
     # Pulled out until the object's back clears the opening; the cup moves with it.
@@ -143,7 +135,7 @@ def suction_path(action: Action, obj: ShelfObject, config: Config) -> list[Segme
     moved = (x1, pulled[1], action.place_z)
     entered = (x1, y1, action.place_z)
     placed = (x1, y1, obj.top + action.dz)
-    risen = (x1, y1, placed[2] + CONTACT_GAP)
+    risen = (x1, y1, placed[2] + config.motion.contact_gap)
     leave = (x1, entry_y(config), risen[2])
     return [
         Segment("approach", entry, above, vacuum=False),

@@ -4,22 +4,22 @@ there is none.
 :func:`plan` turns an action into the bluction tool's path (:mod:`staxbt.motion.path`), solves
 inverse kinematics along every straight segment, times it with ruckig and checks it:
 
-1. IK at knots every :data:`IK_STEP` of path length, each seeded with the previous knot's
+1. IK at knots every ``[motion] ik_step`` of path length, each seeded with the previous knot's
    solution extrapolated by the last step; every knot is checked against the shelf and,
    for every link but the tool, against the other objects as the robot believes them (their
    outer prisms: never hidden truth; the tool's own contacts are the physics'). The
    path's first pose is solved from the current joint state, and if the path cannot be
    followed from that solution, from other seeds (home, home mirrored, fixed seeds): up to
-   :data:`MAX_START_ATTEMPTS` distinct starting solutions, and no more once the path meets a
+   ``max_start_attempts`` distinct starting solutions, and no more once the path meets a
    point where IK from none of the seeds finds a solution (every start would end there).
 2. Between knots the joints follow a shape-preserving cubic (PCHIP) in path length; the tool's
    pose at every knot midpoint is checked by forward kinematics, and where it strays from the
-   line by more than :data:`INTERPOLATION_TOLERANCE` an IK knot is added there, so the
+   line by more than ``interpolation_tolerance`` an IK knot is added there, so the
    interpolation stands for the straight line it replaces.
 3. Each segment is timed along its length under the tool's Cartesian limits; if the joints
    would then move faster than their velocity limits (finite differences of the sampled
    trajectory), the segment is retimed with the Cartesian limits scaled down, at most
-   :data:`MAX_RETIMES` times.
+   ``max_retimes`` times.
 4. A joint-space transit (7-DoF ruckig under the joint limits) joins the current joint state
    to the path's first pose.
 
@@ -48,16 +48,6 @@ from staxbt.motion.timing import CartesianLimits, Timing, time_joint_move, time_
 from staxbt.motion.tool import WORKING_ROTATION, working_pose
 from staxbt.world.action import Action
 from staxbt.world.objects import ShelfObject
-
-# TODO(config): move to MotionConfig
-IK_STEP = 0.01  # m of path length between IK knots
-MAX_KNOT_JOINT_STEP = 0.25  # rad: a larger jump between neighbouring knots is a branch switch
-INTERPOLATION_TOLERANCE = (5e-4, math.radians(0.25))  # m, rad: spline vs line at midpoints
-MAX_REFINEMENTS = 3  # rounds of extra IK knots where the interpolation strays off the line
-MAX_RETIMES = 4  # slower retimings of one segment before its joint velocities count as unmet
-VACUUM_DWELL = 0.3  # s: the tool holds still while the vacuum builds up or releases
-MAX_START_ATTEMPTS = 6  # distinct first-pose solutions the path is tracked from, at most
-TRANSIT_CHECK_STEP = 0.05  # rad: largest joint motion between transit collision checks
 
 _VELOCITY_TOLERANCE = 1e-6  # rad/s: finite-difference noise allowed over a limit
 _RETIME_MARGIN = 0.95  # retime to this fraction of the limit, not onto it
@@ -162,7 +152,8 @@ def plan(action: Action, obj: ShelfObject, arm: FetchArm, config: Config = DEFAU
     entry = working_pose(segments[0].start)
     best: _PlanError | None = None
     rejected: list[str] = []  # why the entry pose's solutions were refused
-    for first in _start_solutions(checks, entry, start_q, rejected):
+    for first in _start_solutions(checks, entry, start_q, rejected,
+                                  config.motion.max_start_attempts):
         try:
             return _plan_from(segments, first, start_q, checks, config)
         except _PlanError as failed:
@@ -220,9 +211,9 @@ class _Checks:
 
 
 def _start_solutions(checks: _Checks, pose: np.ndarray, start_q: np.ndarray,
-                     rejected: list[str]) -> Iterator[np.ndarray]:
-    """Distinct collision-free IK solutions for a path's first pose, at most
-    MAX_START_ATTEMPTS, found lazily (most paths need only the first): seeded by the current
+                     rejected: list[str], attempts: int) -> Iterator[np.ndarray]:
+    """Distinct collision-free IK solutions for a path's first pose, at most ``attempts``,
+    found lazily (most paths need only the first): seeded by the current
     state, home, home mirrored, then fixed seeds spread over the joint ranges, because the
     arm's reachable set in front of the shelf has several branches. The contacts of the
     solutions refused are appended to ``rejected``."""
@@ -238,7 +229,7 @@ def _start_solutions(checks: _Checks, pose: np.ndarray, start_q: np.ndarray,
         if all(np.max(np.abs(q - other)) > 0.1 for other in found):
             found.append(q)
             yield q
-            if len(found) == MAX_START_ATTEMPTS:
+            if len(found) == attempts:
                 return
 
 
@@ -278,12 +269,12 @@ def _track(segment: Segment, q: np.ndarray, arm: FetchArm, config: Config,
     """IK knots along a segment from joint state ``q`` (which must be at its start): path
     lengths (K,) and joints (K, 7); every knot checked by ``checks`` (None: unchecked)."""
     length = segment.length
-    n = max(1, math.ceil(length / IK_STEP)) if length > 0 else 0
+    n = max(1, math.ceil(length / config.motion.ik_step)) if length > 0 else 0
     s = np.linspace(0.0, length, n + 1)
     start, end = np.array(segment.start), np.array(segment.end)
     qs = [q]
     for k in range(1, len(s)):
-        reason, nxt = _knot(segment, s[k], qs, arm, checks)
+        reason, nxt = _knot(segment, s[k], qs, arm, checks, config.motion.max_knot_joint_step)
         if reason is not None:
             position = start + (end - start) * (s[k] / length)
             error = _failure(segment, f"{reason} at {_fmt(position)}", s[k], position, config)
@@ -295,8 +286,9 @@ def _track(segment: Segment, q: np.ndarray, arm: FetchArm, config: Config,
 
 
 def _knot(segment: Segment, s_k: float, history: list[np.ndarray], arm: FetchArm,
-          checks: _Checks | None) -> tuple[str | None, np.ndarray | None]:
-    """IK at path length ``s_k``, predicted from the last two knots; (reason, None) on failure."""
+          checks: _Checks | None, max_step: float) -> tuple[str | None, np.ndarray | None]:
+    """IK at path length ``s_k``, predicted from the last two knots; (reason, None) on failure
+    (also when a joint would jump more than ``max_step`` from the last knot)."""
     start, end = np.array(segment.start), np.array(segment.end)
     position = start + (end - start) * (s_k / segment.length)
     # Predict the next solution from the last step: the IK then converges in 1-2 steps.
@@ -305,7 +297,7 @@ def _knot(segment: Segment, s_k: float, history: list[np.ndarray], arm: FetchArm
     q = arm.ik(working_pose(position), np.clip(guess, arm.limits.lower, arm.limits.upper))
     if q is None:
         return _NO_IK, None
-    if np.max(np.abs(q - last)) > MAX_KNOT_JOINT_STEP:
+    if np.max(np.abs(q - last)) > max_step:
         return "the arm would jump between IK branches (near a singularity)", None
     if checks is not None and (contact := checks.contact(q)) is not None:
         return contact, None
@@ -338,7 +330,7 @@ def _failure(segment: Segment, reason: str, s: float, position: np.ndarray,
 def _time_segment(segment: Segment, knots_s: np.ndarray, knots_q: np.ndarray, arm: FetchArm,
                   config: Config) -> _Piece:
     if segment.mode == "dwell":
-        steps = max(1, round(VACUUM_DWELL / config.motion.sample_period))
+        steps = max(1, round(config.motion.vacuum_dwell / config.motion.sample_period))
         times = np.arange(steps + 1) * config.motion.sample_period
         return _Piece(segment, times, np.repeat(knots_q[-1:], len(times), axis=0),
                       np.repeat([segment.start], len(times), axis=0),
@@ -352,13 +344,14 @@ def _time_line(segment: Segment, knots_s: np.ndarray, knots_q: np.ndarray, arm: 
     spline = _joint_spline(knots_s, knots_q)
     limits = CartesianLimits.from_config(config.motion)
     scale = 1.0
-    for attempt in range(MAX_RETIMES + 1):
+    retimes = config.motion.max_retimes
+    for attempt in range(retimes + 1):
         timing = time_path(segment.length, limits.scaled(scale), config.motion.sample_period)
         q = spline(timing.positions[:, 0])
         ratio = _velocity_ratio(timing.times, q, arm)
         if ratio <= 1.0 + _VELOCITY_TOLERANCE:
             break
-        if attempt == MAX_RETIMES:
+        if attempt == retimes:
             worst = arm.joint_names[int(np.argmax(_joint_speeds(timing.times, q, arm)))]
             raise _PlanError(KinematicFailure(segment.name, f"{worst} would exceed its velocity "
                                            f"limit even at {scale:.0%} of the tool's speed"),
@@ -385,9 +378,10 @@ def _joint_spline(knots_s: np.ndarray, knots_q: np.ndarray) -> PchipInterpolator
 def _refine(segment: Segment, knots_s: np.ndarray, knots_q: np.ndarray, arm: FetchArm,
             config: Config) -> tuple[np.ndarray, np.ndarray]:
     """Add IK knots at the midpoints where the interpolated joints put the tool off the line
-    by more than INTERPOLATION_TOLERANCE (at most MAX_REFINEMENTS rounds)."""
+    by more than ``[motion] interpolation_tolerance`` (at most ``max_refinements`` rounds)."""
     start, end = np.array(segment.start), np.array(segment.end)
-    for _ in range(MAX_REFINEMENTS + 1):
+    off_line, off_turn = config.motion.interpolation_tolerance
+    for _ in range(config.motion.max_refinements + 1):
         if len(knots_s) < 2:
             return knots_s, knots_q
         middles = (knots_s[1:] + knots_s[:-1]) / 2
@@ -397,7 +391,7 @@ def _refine(segment: Segment, knots_s: np.ndarray, knots_q: np.ndarray, arm: Fet
             pose = arm.fk(q_mid)
             off = float(np.linalg.norm(pose[:3, 3] - target))
             turn = rotation_angle(pose[:3, :3], WORKING_ROTATION)
-            if off > INTERPOLATION_TOLERANCE[0] or turn > INTERPOLATION_TOLERANCE[1]:
+            if off > off_line or turn > off_turn:
                 solved = arm.ik(working_pose(target), q_mid)
                 if solved is None:
                     raise _failure(segment, f"no IK solution at {_fmt(target)}", s_mid, target,
@@ -456,7 +450,7 @@ def _joint_move(name: str, q0: np.ndarray, q1: np.ndarray, arm: FetchArm, config
     poses = [arm.fk(qk) for qk in q]
     segment = Segment(name, as_point(poses[0][:3, 3]), as_point(poses[-1][:3, 3]), vacuum=False)
     if checks is not None:
-        for k in _check_indices(q):
+        for k in _check_indices(q, config.motion.transit_check_step):
             contact = checks.contact(q[k])
             if contact is not None:
                 raise _PlanError(KinematicFailure(name, contact, int(k),
@@ -465,11 +459,11 @@ def _joint_move(name: str, q0: np.ndarray, q1: np.ndarray, arm: FetchArm, config
                   np.array([p[:3, :3] for p in poses]))
 
 
-def _check_indices(q: np.ndarray) -> np.ndarray:
+def _check_indices(q: np.ndarray, step: float) -> np.ndarray:
     """Samples to collision-check along a joint move: every one, or fewer when they are
-    closer than TRANSIT_CHECK_STEP apart, always the last."""
+    closer than ``step`` (rad) apart, always the last."""
     travel = np.concatenate(([0.0], np.cumsum(np.max(np.abs(np.diff(q, axis=0)), axis=1))))
-    marks = np.floor(travel / TRANSIT_CHECK_STEP)
+    marks = np.floor(travel / step)
     keep = np.concatenate(([True], marks[1:] != marks[:-1]))
     keep[-1] = True
     return np.flatnonzero(keep)

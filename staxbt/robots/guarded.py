@@ -25,7 +25,7 @@ from dataclasses import replace
 import numpy as np
 
 from staxbt.config import Config
-from staxbt.motion.path import PUSH_GAP, push_path
+from staxbt.motion.path import push_path
 from staxbt.motion.tool import DEFAULT_TOOL
 from staxbt.world.action import Action
 from staxbt.world.first_order import FEEL, MoveResult, apply_action
@@ -101,8 +101,8 @@ def _guard_push(action: Action, before: ShelfState, result: MoveResult,
             d = free_distance_x(part, other.prism, direction, tol)
             if d < travel:
                 travel, by, met = d, other.id, (part, other.prism)
-    # The tool starts PUSH_GAP from the face: the object moves that much less than the tool.
-    distance = travel - PUSH_GAP
+    # The tool starts push_gap from the face: the object moves that much less than the tool.
+    distance = travel - config.motion.push_gap
     if distance >= abs(action.dx) - 1e-9:
         return action, result
     if distance < NO_MOTION:

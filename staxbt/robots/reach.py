@@ -187,7 +187,7 @@ class ReachFilter:
             segments = tool_path(action, obj, self.config)
         except ValueError as exc:
             return str(exc)
-        tcps, names = path_samples(segments)
+        tcps, names = path_samples(segments, self.config.motion.ik_step)
         boxes = _boxes(belief) if boxes is None else boxes
         objects = tuple(b for oid, b in boxes.items() if oid != action.object_id)
         tool = {("bluction_link", b.name) for b in objects}

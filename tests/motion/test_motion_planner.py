@@ -9,6 +9,7 @@ from staxbt.config import DEFAULT
 from staxbt.motion.kinematics import FetchArm
 from staxbt.motion.path import entry_y
 from staxbt.motion.planner import KinematicFailure, MotionPlan, plan, reset_plan
+from staxbt.motion.tool import working_pose
 from staxbt.world.action import Action
 from staxbt.world.objects import ShelfObject
 
@@ -153,9 +154,22 @@ def test_a_pose_no_seed_reaches_ends_the_search_over_start_solutions(arm: FetchA
     far = Action("rearrange", "box", dx=2.0, lift_z=0.13, place_z=0.13, q=(0.0, 0.0, 0.12))
     failure = plan(far, BOX, arm, DEFAULT)
     assert isinstance(failure, KinematicFailure) and "no IK solution" in failure.reason
-    assert 1 <= len(ends) < planner.MAX_START_ATTEMPTS
+    assert 1 <= len(ends) < DEFAULT.motion.max_start_attempts
     assert ends[-1] is not None and not planner._solvable(arm, ends[-1], arm.home)
     assert all(p is None or planner._solvable(arm, p, arm.home) for p in ends[:-1])
     assert np.allclose(failure.position, ends[-1])
     ends.clear()
     assert isinstance(plan(PUSH, BOX, arm, DEFAULT), MotionPlan) and ends == []
+
+
+def test_the_ik_step_comes_from_the_config(arm: FetchArm) -> None:
+    # [motion] ik_step spaces the planner's knots (and the hand check's samples).
+    from staxbt.motion.path import tool_path
+    from staxbt.motion.planner import _track
+
+    segment = next(s for s in tool_path(PUSH, BOX, DEFAULT) if s.name == "push")
+    first = arm.ik(working_pose(segment.start), arm.home)
+    assert first is not None
+    coarse = DEFAULT.with_overrides(motion={"ik_step": 0.04})
+    fine, wide = (_track(segment, first, arm, c, None)[0] for c in (DEFAULT, coarse))
+    assert len(fine) >= 1 + np.ceil(segment.length / 0.01) > len(wide) >= 2

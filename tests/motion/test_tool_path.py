@@ -17,7 +17,7 @@ SUCTION_NAMES = ["approach", "contact", "vacuum on", "lift", "pull out", "transl
                  "lower", "vacuum off", "rise", "retract"]
 
 # Hand-computed from the default config and tool: approach_distance 0.10 (entry at y = 0.35),
-# pull_out_margin 0.02, CONTACT_GAP 0.01; the push point lies 0.058 m behind the TCP (+y) and
+# pull_out_margin 0.02, contact_gap 0.01; the push point lies 0.058 m behind the TCP (+y) and
 # 0.018 m above it, the blade face 0.0125 m beside the tool's mid-plane, push gap 5 mm.
 
 
@@ -83,7 +83,7 @@ def test_rearrange_segments() -> None:
     segments = tool_path(action, BOX, DEFAULT)
     assert [s.name for s in segments] == SUCTION_NAMES
     expected_points = [
-        (0.10, 0.35, 0.13),  # entry: CONTACT_GAP (0.01) above the top (0.12)
+        (0.10, 0.35, 0.13),  # entry: contact_gap (0.01) above the top (0.12)
         (0.10, -0.05, 0.13),  # above the cup point q
         (0.10, -0.05, 0.12),  # on it
         (0.10, -0.05, 0.12),  # vacuum on
@@ -93,7 +93,7 @@ def test_rearrange_segments() -> None:
         (-0.10, -0.15, 0.14),  # pushed in by dy
         (-0.10, -0.15, 0.12),  # lowered: top at 0.12 + dz
         (-0.10, -0.15, 0.12),  # vacuum off
-        (-0.10, -0.15, 0.13),  # risen CONTACT_GAP off the top
+        (-0.10, -0.15, 0.13),  # risen contact_gap off the top
         (-0.10, 0.35, 0.13),  # retracted
     ]
     assert [s.start for s in segments] == [pytest.approx(p) for p in expected_points[:-1]]

@@ -14,7 +14,6 @@ from staxbt.bt.trial import run_tree_trial
 from staxbt.config import DEFAULT
 from staxbt.episode import execute_first_feasible, run_episode
 from staxbt.motion.kinematics import sapien
-from staxbt.motion.path import PUSH_GAP
 from staxbt.motion.planner import KinematicFailure
 from staxbt.motion.tool import DEFAULT_TOOL, working_pose
 from staxbt.perception.belief import Belief, perceive
@@ -200,10 +199,11 @@ def test_a_push_stops_where_the_tool_meets_an_object_in_front() -> None:
                         box("f", (0.06, 0.06, 0.06), (0.1, 0.05, 0.0))])
     push = Action("push", "a", dx=0.2)
     executed, prediction = guarded_move(push, state, CONFIG)
-    # The tool's +x side starts PUSH_GAP short of a's face (x = -0.03), at -0.035, and meets
-    # f's face (x = 0.07) after 0.105 m: a, PUSH_GAP ahead of it, has moved 0.100 m.
+    # The tool's +x side starts push_gap short of a's face (x = -0.03), at -0.035, and meets
+    # f's face (x = 0.07) after 0.105 m: a, push_gap ahead of it, has moved 0.100 m.
     assert prediction.status == "stopped" and prediction.blocked_by == "f"
-    assert executed.dx == pytest.approx(0.07 - (-0.03 - PUSH_GAP) - PUSH_GAP, abs=1e-9)
+    gap = DEFAULT.motion.push_gap
+    assert executed.dx == pytest.approx(0.07 - (-0.03 - gap) - gap, abs=1e-9)
     robot = _robot(state)
     outcome = robot.execute(push)
     assert outcome.status == "stopped" and "tool met f" in outcome.reason
