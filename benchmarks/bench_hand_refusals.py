@@ -42,7 +42,8 @@ def _true_hit(robot: SimRobot, reach: ReachFilter, belief: Belief, action) -> bo
     segments = tool_path(action, estimate(belief, action.object_id), reach.config)
     tcps, _ = path_samples(segments, reach.config.motion.ik_step)
     tool = {("bluction_link", b.name) for b in others}
-    return reach.hand.first_hit(tcps, others, skip=tool) is not None
+    return reach.hand.first_hit(tcps, others, reach.config.motion.collision_margin,
+                                skip=tool) is not None
 
 
 def main() -> None:

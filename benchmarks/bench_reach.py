@@ -66,7 +66,8 @@ def main() -> None:
             if is_hand:
                 hand_refusals += 1
                 tcps, _ = path_samples(tool_path(executed, obj, config), config.motion.ik_step)
-                found_by_filter += hand.first_hit(tcps, shelf) is not None
+                found_by_filter += hand.first_hit(tcps, shelf,
+                                                  config.motion.collision_margin) is not None
     total = sum(kinds.values())
     print(f"{args.shelves} generated {args.objects}-object shelves, {total} actions the "
           f"guarded first-order model makes ({time.perf_counter() - start:.0f} s)")

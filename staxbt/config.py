@@ -89,6 +89,12 @@ class ShelfConfig:
     height: float = 0.50  # z in [0, height]
     ceiling_margin: float = 0.10  # every stack stays this far below the ceiling
     color: tuple[int, int, int] = (200, 190, 170)
+    # Its construction, as the physics and the arm's collision check model it
+    # (staxbt.motion.collision.shelf_boxes): walls, floor, ceiling and back this thick, and a
+    # front frame this wide around the opening and this deep in front of it.
+    wall_thickness: float = 0.02
+    frame_width: float = 0.04
+    frame_depth: float = 0.02
 
     @property
     def x_range(self) -> Range:
@@ -300,6 +306,7 @@ class MotionConfig:
     tool_max_jerk: float = 4.0  # m/s^3
     sample_period: float = 0.02  # s, trajectory sampling
     approach_distance: float = 0.10  # m, standoff in front of the first contact
+    collision_margin: float = 0.003  # m: links closer than this to the shelf count as touching
     # The tool's path (staxbt.motion.path), in metres.
     push_gap: float = 0.005  # the blade is inserted this far from the face it will push
     push_backoff: float = 0.005  # after the push, the blade moves this far off the face
@@ -563,7 +570,7 @@ def validate(config: Config, source: str = "config") -> None:
         if not 0 <= value <= 1:
             fail(f"[{section}] {name}", f"must lie in [0, 1], got {value}")
 
-    for name in ("width", "depth", "height"):
+    for name in ("width", "depth", "height", "wall_thickness", "frame_width", "frame_depth"):
         positive("shelf", name)
     if not 0 <= config.shelf.ceiling_margin < config.shelf.height:
         fail("[shelf] ceiling_margin", "must lie in [0, shelf height)")
@@ -637,7 +644,7 @@ Fail = typing.Callable[..., typing.NoReturn]
 
 def _validate_motion(m: MotionConfig, fail: Fail) -> None:
     for name in ("push_gap", "push_backoff", "back_wall_clearance", "back_face_margin",
-                 "contact_gap"):
+                 "contact_gap", "collision_margin"):
         value = getattr(m, name)
         if not (math.isfinite(value) and 0 <= value <= 0.05):
             fail(f"[motion] {name}", f"must lie in [0, 0.05] m, got {value}")

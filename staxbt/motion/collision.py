@@ -22,13 +22,6 @@ import numpy as np
 from staxbt.config import ShelfConfig
 from staxbt.world.geometry import Prism
 
-# TODO(config): move to MotionConfig (shelf construction, as the collision check models it)
-SHELF_WALL_THICKNESS = 0.02  # m: walls, floor, ceiling and back
-SHELF_FRAME_WIDTH = 0.04  # m: the front frame's border around the opening
-SHELF_FRAME_DEPTH = 0.02  # m: the front frame's thickness along y, in front of the opening
-# TODO(config): move to MotionConfig
-COLLISION_MARGIN = 0.003  # m: links closer than this to the shelf count as touching it
-
 
 @dataclass(frozen=True)
 class ShelfBox:
@@ -48,8 +41,8 @@ def shelf_boxes(shelf: ShelfConfig, elevation: float) -> list[ShelfBox]:
     """The shelf's solid parts; ``elevation`` is the floor's height above the ground (m)."""
     x0, x1 = shelf.x_range
     y0, y1 = shelf.y_range
-    h, t = shelf.height, SHELF_WALL_THICKNESS
-    f, fd = SHELF_FRAME_WIDTH, SHELF_FRAME_DEPTH
+    h, t = shelf.height, shelf.wall_thickness
+    f, fd = shelf.frame_width, shelf.frame_depth
     return [
         ShelfBox("floor", (x0 - t, y0 - t, -t), (x1 + t, y1, 0.0)),
         ShelfBox("ceiling", (x0 - t, y0 - t, h), (x1 + t, y1, h + t)),
@@ -120,7 +113,7 @@ class ShelfCollider:
     """Tests a set of links, posed in the shelf frame, against the shelf's boxes."""
 
     def __init__(self, links: Sequence[LinkGeometry], boxes: Sequence[ShelfBox],
-                 margin: float = COLLISION_MARGIN) -> None:
+                 margin: float) -> None:
         self.link_names = [g.link for g in links]
         self.box_names = [b.name for b in boxes]
         self.margin = margin

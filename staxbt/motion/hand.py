@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from staxbt.motion.collision import COLLISION_MARGIN, LinkGeometry, ShelfBox
+from staxbt.motion.collision import LinkGeometry, ShelfBox
 from staxbt.motion.path import Segment
 
 HAND_LINKS = ("wrist_flex_link", "wrist_roll_link", "gripper_link", "bluction_link")
@@ -67,8 +67,7 @@ class Hand:
                    np.array(lo).reshape(-1, 3), np.array(hi).reshape(-1, 3),
                    np.array(box_link, dtype=int))
 
-    def first_hit(self, tcps: np.ndarray, boxes: Sequence[ShelfBox],
-                  margin: float = COLLISION_MARGIN,
+    def first_hit(self, tcps: np.ndarray, boxes: Sequence[ShelfBox], margin: float,
                   skip: set[tuple[str, str]] | None = None) -> tuple[int, str, str] | None:
         """(sample index, link, box name) of the first TCP position in ``tcps`` (S, 3) at which
         a hand link comes within ``margin`` of a box, or None. ``skip`` holds (link, box)

@@ -163,8 +163,10 @@ class FetchArm:
         self.limits = _joint_limits(joints, urdf_path, limits_path)
         self._arm_links = [self._link_index[n] for n in ARM_LINKS]
         boxes = shelf_boxes(config.shelf, config.sim.shelf_elevation)
-        self.collider = ShelfCollider([self._geometry(n) for n in ARM_LINKS], boxes)
-        self._body_collider = ShelfCollider([self._geometry(n) for n in BODY_LINKS], boxes)
+        margin = config.motion.collision_margin
+        self.collider = ShelfCollider([self._geometry(n) for n in ARM_LINKS], boxes, margin)
+        self._body_collider = ShelfCollider([self._geometry(n) for n in BODY_LINKS], boxes,
+                                            margin)
         self._object_links = [self._geometry(n) for n in OBJECT_LINKS]
         self.home = self._find_home()
         self.hand = self._hand()
@@ -235,12 +237,13 @@ class FetchArm:
     def object_collider(self, boxes: list[ShelfBox]) -> ShelfCollider:
         """A collider of the arm's links (the tool excepted, :data:`OBJECT_LINKS`) against
         ``boxes``: the objects as the robot believes them."""
-        return ShelfCollider(self._object_links, boxes)
+        return ShelfCollider(self._object_links, boxes, self.config.motion.collision_margin)
 
     def tool_collider(self, boxes: list[ShelfBox]) -> ShelfCollider:
         """A collider of the tool alone against ``boxes``: for moves in which the tool is not
         meant to touch anything (the joint-space transit)."""
-        return ShelfCollider([self._geometry(ARM_LINKS[-1])], boxes)
+        return ShelfCollider([self._geometry(ARM_LINKS[-1])], boxes,
+                             self.config.motion.collision_margin)
 
     def contact(self, q: np.ndarray, objects: ShelfCollider | None = None,
                 tool: ShelfCollider | None = None) -> tuple[str, str, bool] | None:

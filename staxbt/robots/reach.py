@@ -191,7 +191,8 @@ class ReachFilter:
         boxes = _boxes(belief) if boxes is None else boxes
         objects = tuple(b for oid, b in boxes.items() if oid != action.object_id)
         tool = {("bluction_link", b.name) for b in objects}
-        hit = self.hand.first_hit(tcps, self.shelf + objects, skip=tool)
+        hit = self.hand.first_hit(tcps, self.shelf + objects, self.config.motion.collision_margin,
+                                  skip=tool)
         if hit is None:
             return None
         sample, link, part = hit

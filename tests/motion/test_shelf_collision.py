@@ -54,7 +54,7 @@ def test_shelf_interior_is_free() -> None:
     assert sum(n.startswith("front frame") for n in names) == 4
     builder = PrimitiveBuilder("probe")
     builder.sphere(np.eye(4), 0.2)
-    collider = ShelfCollider([builder.build()], boxes)
+    collider = ShelfCollider([builder.build()], boxes, DEFAULT.motion.collision_margin)
     assert collider.first_hit(_pose(0.0, 0.0, 0.25)[None]) is None
     assert collider.first_hit(_pose(0.0, 0.0, 0.33)[None])[1] == "ceiling"
 

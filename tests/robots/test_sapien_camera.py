@@ -116,7 +116,7 @@ def test_depth_and_segmentation_agree_with_the_project_renderer(name: str, reque
     assert np.percentile(errors, 95) < DEPTH_P95
     assert errors.max() < DEPTH_MAX
     # The shelf's interior (through the opening) too; around it SAPIEN sees the front frame,
-    # SHELF_FRAME_DEPTH nearer than the project's front panel.
+    # [shelf] frame_depth nearer than the project's front panel.
     shelf = CONFIG.shelf
     _, _, opening = shelf_interior(ours.camera, shelf.width, shelf.depth, shelf.height)
     walls = (ours.segmentation == 0) & (theirs.segmentation == 0) & opening & inner

@@ -18,7 +18,7 @@ directional light along its ``LIGHT``), with the intensities chosen so that SAPI
 gamma-corrected Lambert shading comes out near the project's ``0.45 + 0.55 cos``.
 
 Known differences from the project's images: the front frame and the panel are the physics
-frame's front face, ``SHELF_FRAME_DEPTH`` nearer than the project's front panel; cylinders are
+frame's front face, ``[shelf] frame_depth`` nearer than the project's front panel; cylinders are
 polygons of :data:`CYLINDER_SEGMENTS` sides; the physics poses are drawn, not the reconstructed
 state's snapped ones (sub-millimetre apart after settling); edges are rasterised at pixel
 centres, so a pixel on an edge may go either way; the RGB shading is close, not equal.
