@@ -307,6 +307,15 @@ class MotionConfig:
     sample_period: float = 0.02  # s, trajectory sampling
     approach_distance: float = 0.10  # m, standoff in front of the first contact
     collision_margin: float = 0.003  # m: links closer than this to the shelf count as touching
+    # The arm's inverse kinematics (staxbt.motion.kinematics): home puts the TCP here (shelf
+    # frame, m: in front of the opening and low, where the arm still has room); fixed seeds
+    # spread over the joint ranges for poses far from any known state; a solution farther
+    # than the tolerances from its pose (m, rad) is refused.
+    home_tcp: tuple[float, float, float] = (0.0, 0.40, 0.10)
+    ik_seeds: int = 16
+    ik_position_tolerance: float = 1e-3
+    ik_angle_tolerance: float = math.radians(0.5)
+    ik_max_iterations: int = 200
     # The tool's path (staxbt.motion.path), in metres.
     push_gap: float = 0.005  # the blade is inserted this far from the face it will push
     push_backoff: float = 0.005  # after the push, the blade moves this far off the face
@@ -615,7 +624,8 @@ def validate(config: Config, source: str = "config") -> None:
     if config.policy.mcts_child_sampling not in ("uniform", "support"):
         fail("[policy] mcts_child_sampling", "must be 'uniform' or 'support'")
     for name in ("tool_max_velocity", "tool_max_acceleration", "tool_max_jerk", "sample_period",
-                 "ik_step", "max_knot_joint_step", "vacuum_dwell", "transit_check_step"):
+                 "ik_step", "max_knot_joint_step", "vacuum_dwell", "transit_check_step",
+                 "ik_position_tolerance", "ik_angle_tolerance"):
         positive("motion", name)
     _validate_motion(config.motion, fail)
     for name in ("timestep", "step_chunk", "base_speed", "suction_force", "suction_break",
@@ -651,7 +661,8 @@ def _validate_motion(m: MotionConfig, fail: Fail) -> None:
     if not all(v > 0 and math.isfinite(v) for v in m.interpolation_tolerance):
         fail("[motion] interpolation_tolerance", "must be [metres, radians], both positive, got "
              f"{list(m.interpolation_tolerance)}")
-    for name, least in (("max_refinements", 0), ("max_retimes", 0), ("max_start_attempts", 1)):
+    for name, least in (("max_refinements", 0), ("max_retimes", 0), ("max_start_attempts", 1),
+                        ("ik_seeds", 0), ("ik_max_iterations", 1)):
         value = getattr(m, name)
         if not isinstance(value, int) or isinstance(value, bool) or value < least:
             fail(f"[motion] {name}", f"must be a whole number of at least {least}, got {value}")

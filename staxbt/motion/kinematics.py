@@ -63,21 +63,15 @@ ARM_LINKS = ("shoulder_pan_link", "shoulder_lift_link", "upperarm_roll_link", "e
 OBJECT_LINKS = ARM_LINKS[:-1]
 
 # Home: the arm folded in front of the robot, the tool level and pointing at the shelf with the
-# TCP at HOME_TCP: 0.15 m in front of the opening and low, where the arm still has room, so
-# that every path's entry pose is a short move away (see assets/fetch/README.md). HOME_Q is
-# that configuration for the default placement, and the seed that finds it for another one.
-# TODO(config): move to MotionConfig
-HOME_TCP = (0.0, 0.40, 0.10)  # m, shelf frame
+# TCP at ``[motion] home_tcp`` (0.15 m in front of the opening and low, where the arm still has
+# room), so that every path's entry pose is a short move away (see assets/fetch/README.md).
+# HOME_Q is that configuration for the default placement, and the seed that finds it for
+# another one.
 HOME_Q = np.array([1.365, 1.022, 0.224, 2.025, -1.49, 1.977, -1.661])
 
 # Reflects a configuration through the arm's vertical mid-plane (pan and the rolls change sign).
 _MIRROR = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
 
-# TODO(config): move to MotionConfig
-IK_SEEDS = 16  # fixed seeds spread over the joint ranges, for poses far from any known state
-IK_POSITION_TOLERANCE = 1e-3  # m: an IK result farther than this from the pose is refused
-IK_ANGLE_TOLERANCE = math.radians(0.5)  # rad: the same for orientation
-IK_MAX_ITERATIONS = 200
 _IK_CONVERGED_POSITION = 1e-5  # m: the solver stops here, well inside the tolerance
 _IK_CONVERGED_ANGLE = 1e-4  # rad
 _IK_DAMPING = 1e-2
@@ -141,6 +135,10 @@ class FetchArm:
                  *, scene: sapien.Scene | None = None, urdf_path: Path = URDF_PATH,
                  limits_path: Path = LIMITS_PATH) -> None:
         self.config = config
+        m = config.motion
+        # Read once: the IK's inner loop checks them at every solve.
+        self._ik_tolerance = (m.ik_position_tolerance, m.ik_angle_tolerance)
+        self._ik_iterations = m.ik_max_iterations
         if placement is None:
             placement = BasePlacement.station(config.sim)
         self.placement = placement
@@ -172,9 +170,10 @@ class FetchArm:
         self.hand = self._hand()
 
     def _find_home(self) -> np.ndarray:
-        """The home configuration for this placement (HOME_Q if IK cannot place HOME_TCP)."""
+        """The home configuration for this placement (HOME_Q if IK cannot place the TCP at
+        ``[motion] home_tcp``)."""
         self.home = HOME_Q.copy()
-        q = self.ik(working_pose(HOME_TCP), HOME_Q)
+        q = self.ik(working_pose(self.config.motion.home_tcp), HOME_Q)
         if q is None or self.shelf_contact(q) is not None:
             return HOME_Q.copy()
         return q
@@ -192,7 +191,8 @@ class FetchArm:
 
     def seeds(self, first: np.ndarray | None = None) -> list[np.ndarray]:
         """IK seeds for a pose far from any known state: ``first`` (if given), home, home
-        mirrored left-right, then IK_SEEDS fixed configurations spread over the joint ranges
+        mirrored left-right, then ``[motion] ik_seeds`` fixed configurations spread over the
+        joint ranges
         (the same every call, so plans are reproducible). The arm's solutions in front of the
         shelf fall into several branches; these seeds reach into each."""
         rng = np.random.default_rng(0)
@@ -200,7 +200,8 @@ class FetchArm:
         middle, half = (lo + hi) / 2, (hi - lo) / 2
         seeds = [] if first is None else [np.asarray(first, dtype=float)]
         seeds += [self.home, self.home * _MIRROR]
-        seeds += [middle + 0.8 * half * rng.uniform(-1, 1, len(lo)) for _ in range(IK_SEEDS)]
+        seeds += [middle + 0.8 * half * rng.uniform(-1, 1, len(lo))
+                  for _ in range(self.config.motion.ik_seeds)]
         return seeds
 
     def _full(self, q: np.ndarray) -> np.ndarray:
@@ -282,12 +283,15 @@ class FetchArm:
     # --- inverse kinematics --------------------------------------------------------------
 
     def ik(self, pose: np.ndarray, seed_q: np.ndarray,
-           max_iterations: int = IK_MAX_ITERATIONS) -> np.ndarray | None:
-        """Arm joints that put the TCP at ``pose`` (shelf frame), found from ``seed_q``.
+           max_iterations: int | None = None) -> np.ndarray | None:
+        """Arm joints that put the TCP at ``pose`` (shelf frame), found from ``seed_q``
+        within ``max_iterations`` steps (None: ``[motion] ik_max_iterations``).
 
         Returns None when no solution within the joint limits is found within
-        :data:`IK_POSITION_TOLERANCE` and :data:`IK_ANGLE_TOLERANCE` of the pose.
+        ``[motion] ik_position_tolerance`` and ``ik_angle_tolerance`` of the pose.
         """
+        if max_iterations is None:
+            max_iterations = self._ik_iterations
         target = self._base_inv @ np.asarray(pose, dtype=float)
         lo, hi = self.limits.lower, self.limits.upper
         q = np.clip(np.asarray(seed_q, dtype=float), lo, hi)
@@ -324,8 +328,8 @@ class FetchArm:
             return False
         if error is None:
             error = self._pose_error(q, target)
-        return bool(_length(error[:3]) < IK_POSITION_TOLERANCE
-                    and _length(error[3:]) < IK_ANGLE_TOLERANCE)
+        position, angle = self._ik_tolerance
+        return bool(_length(error[:3]) < position and _length(error[3:]) < angle)
 
     # --- collision geometry ---------------------------------------------------------------
 

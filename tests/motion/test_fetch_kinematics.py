@@ -8,14 +8,15 @@ import math
 import numpy as np
 import pytest
 
+from staxbt.config import DEFAULT
 from staxbt.motion.kinematics import (
     ARM_JOINTS,
-    IK_ANGLE_TOLERANCE,
-    IK_POSITION_TOLERANCE,
     FetchArm,
     rotation_angle,
 )
 from staxbt.motion.tool import DEFAULT_TOOL, WORKING_ROTATION, working_pose
+
+POSITION_TOL, ANGLE_TOL = DEFAULT.motion.ik_position_tolerance, DEFAULT.motion.ik_angle_tolerance
 
 # TCP positions inside the shelf (shelf frame, m) that the default placement (the middle
 # station, the shelf floor 0.55 m up) reaches.
@@ -74,8 +75,8 @@ def test_ik_reaches_shelf_poses(arm: FetchArm, position: tuple[float, float, flo
     assert q is not None
     assert arm.within_limits(q)
     pose = arm.fk(q)
-    assert np.linalg.norm(pose[:3, 3] - position) < IK_POSITION_TOLERANCE
-    assert rotation_angle(pose[:3, :3], WORKING_ROTATION) < IK_ANGLE_TOLERANCE
+    assert np.linalg.norm(pose[:3, 3] - position) < POSITION_TOL
+    assert rotation_angle(pose[:3, :3], WORKING_ROTATION) < ANGLE_TOL
     assert arm.shelf_contact(q) is None
 
 
@@ -97,7 +98,7 @@ def test_ik_results_stay_within_limits(arm: FetchArm) -> None:
         q = arm.ik(target, rng.uniform(arm.limits.lower, arm.limits.upper))
         if q is not None:
             assert arm.within_limits(q)
-            assert np.linalg.norm(arm.fk(q)[:3, 3] - target[:3, 3]) < IK_POSITION_TOLERANCE
+            assert np.linalg.norm(arm.fk(q)[:3, 3] - target[:3, 3]) < POSITION_TOL
 
 
 def test_ik_from_a_nearby_seed_stays_near_it(arm: FetchArm) -> None:
