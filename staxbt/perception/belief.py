@@ -31,10 +31,10 @@ from staxbt.perception.rectify import (
     rectify,
     seen_backs,
 )
-from staxbt.perception.segmentation import segment
+from staxbt.perception.segmentation import WINDOW_MARGIN, segment
 from staxbt.perception.tracking import Tracks, segment_chroma
 from staxbt.perception.visibility import target_mask, target_segments, visibility
-from staxbt.render.camera import Camera
+from staxbt.render.camera import Camera, opening_window
 from staxbt.render.observation import Observation
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism, collide
@@ -202,13 +202,15 @@ def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config, boo
                       labels={}, target_label=None, target_pixels_alone=None)
     view = Camera.from_config(config.camera)
     rectified = needs_rectifying(obs.camera, view)
-    backs = seen_backs(obs, obs.segmentation, config.sensor) if rectified else {}
+    backs: dict[int, float] = {}
     if rectified:
-        # The whole frame, not only the box around the opening that segmentation works on:
-        # the shelf's panel drawn around the opening is part of what depth restoration reads
-        # the frame's depth scale from. Without it restored depths moved by a tenth of a
-        # millimetre on `carmine` head frames, and that was enough to turn the REVEAL trial of
-        # tests/test_head_run.py into a failure.
+        # The backs from the opening's box alone (they read each segment and the rows just
+        # above it). The drawing from the whole frame: the shelf's panel around the opening is
+        # part of what depth restoration reads the frame's depth scale from. Without it
+        # restored depths moved by a tenth of a millimetre on `carmine` head frames, and that
+        # was enough to turn the REVEAL trial of tests/test_head_run.py into a failure.
+        opening = _opening(obs, config)
+        backs = seen_backs(opening, opening.segmentation, config.sensor)
         obs = replace(rectify(obs, obs.segmentation, view, config.sensor), labels=obs.labels,
                       target_label=obs.target_label)
     if rectified or config.perception.segmentation == "rgbd":
@@ -216,6 +218,15 @@ def _in_view(obs: Observation, config: Config) -> tuple[Observation, Config, boo
         # edge by a pixel): perception restores it, as it does a real camera's.
         config = replace(config, sensor=effective_sensor(config.sensor, rectified))
     return obs, config, rectified, backs
+
+
+def _opening(obs: Observation, config: Config) -> Observation:
+    """The frame's box around the shelf opening, seen by that window's camera: every object
+    pixel lies in it (``opening_window``)."""
+    rows, cols = opening_window(obs.camera, config.shelf, WINDOW_MARGIN)
+    return replace(obs, rgb=obs.rgb[rows, cols], depth=obs.depth[rows, cols],
+                   segmentation=obs.segmentation[rows, cols],
+                   camera=obs.camera.cropped(rows, cols))
 
 
 def _expected_pixels(model, occ: Occupancy, ratio: float) -> float | None:
