@@ -82,3 +82,35 @@ def test_a_first_move_that_shows_more_of_the_possible_poses_ranks_higher():
     firsts = [a.object_id for a in ranked]
     assert firsts[0] == "wide"
     assert np.argmax(np.array(firsts) == "narrow") > 0
+
+
+def _stack_blockage():
+    """The target peeks out beside the bottom box of a stack of three, which can be moved only
+    once the two above it are off; those two stand over the bottom box's other end and hide
+    none of the target's columns."""
+    return make_state([box("base", (0.16, 0.10, 0.12), (0.0, 0.0, 0.0)),
+                       box("middle", (0.06, 0.06, 0.08), (0.05, 0.0, 0.12)),
+                       box("top", (0.05, 0.05, 0.08), (0.05, 0.0, 0.20)),
+                       box("distract", (0.08, 0.08, 0.1), (0.28, 0.15, 0.0))],
+                      target=target_at(-0.09, -0.2), support={"middle": "base", "top": "middle"})
+
+
+def test_on_a_stack_blockage_reveal_takes_the_stack_apart_from_the_top():
+    belief = perceive(observe(_stack_blockage()), DEFAULT)
+    assert belief.target_seen and belief.visibility < DEFAULT.episode.visibility_threshold
+    actions = generate_actions(scene_from_belief(belief), DEFAULT, CAMERA)
+    assert {a.object_id for a in actions} == {"top", "distract"}  # the rest hold things up
+    # DARSS scores the top's best move zero: no better than moving the distractor.
+    darss = support_reduction(belief, actions)
+    for oid in ("top", "distract"):
+        assert max(s for a, s in zip(actions, darss, strict=True)
+                   if a.object_id == oid) == pytest.approx(0.0)
+    ranked = make_policy("reveal", DEFAULT, CAMERA).rank(belief)
+    assert ranked[0].object_id == "top"
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reveal_clears_the_stack_in_three_steps_whatever_the_seed(seed):
+    robot = FossRobot(DEFAULT, Scene(_stack_blockage(), seed))
+    result = run_episode(robot, make_policy("reveal", DEFAULT, CAMERA), DEFAULT, 8, seed=seed)
+    assert result.success and result.steps == 3

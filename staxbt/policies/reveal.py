@@ -19,7 +19,10 @@ order. Once the target is partly seen the poses left all explain it and what cou
 much more of it a move uncovers: DARSS's support reduction over the collapsed P', plus
 ``gamma`` times the best second move's, where a move that frees an object of a row standing
 before the target counts that object's support (the sec. 6 multi-blockage: the row's front
-object overlaps the target's distribution least). It reads the belief alone.
+object overlaps the target's distribution least), and a move that lifts an object off a stack
+counts the most support of an object beneath it, gamma once more per level further down (the
+bottom box of a stack that stands before the target is moved once the boxes above it are off).
+It reads the belief alone.
 """
 
 from __future__ import annotations
@@ -198,7 +201,29 @@ class Reveal(PolicyBase):
         for i, _node, freed in self._freeing(scene, actions, darss, root):
             for p in freed:
                 second[i] = max(second[i], column_support(prefix, p.columns))
+        under = self._under(scene, prefix)
+        for i, a in enumerate(actions):
+            if a.kind in ("destack", "stack"):  # it takes the object off what it rests on
+                second[i] = max(second[i], under.get(a.object_id, 0.0))
         return darss + self.param("gamma") * second
+
+    def _under(self, scene: PlanningScene, prefix: np.ndarray) -> dict[str, float]:
+        """Per stacked object: the most support an object beneath it has, gamma once more for
+        each level further down (the moves that free it one by one), so that a stack whose
+        bottom stands before the target is taken apart from the top."""
+        objects = {o.id: o for o in scene.objects}
+        gamma = self.param("gamma")
+        out: dict[str, float] = {}
+        for o in scene.objects:
+            best, weight, below = 0.0, 1.0, objects.get(o.support or "")
+            while below is not None and below.id != o.id:
+                if below.columns is not None:
+                    best = max(best, weight * column_support(prefix, below.columns))
+                weight *= gamma
+                below = objects.get(below.support or "")
+            if best > 0:
+                out[o.id] = best
+        return out
 
     def _freeing(self, scene: PlanningScene, actions: list[Action], order: np.ndarray,
                  root: Node) -> list[tuple[int, Node, list[PlanningObject]]]:
