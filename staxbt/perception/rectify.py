@@ -400,8 +400,8 @@ def _spread_labels(labels: np.ndarray, depth: np.ndarray, drawn: np.ndarray) -> 
     near = np.pad(np.where(drawn & np.isfinite(depth), depth, np.inf), 1,
                   constant_values=np.inf).ravel()
     # Only a hole within _ROUNDS steps of an object's pixel can take its label, by a chain of
-    # holes within twice that: the holes farther out (most of them, where nothing of the frame
-    # was drawn) stay the shelf's, and spreading them would change nothing nearer.
+    # holes within twice that: the holes farther out stay the shelf's whatever they are
+    # given, and spreading into them changes nothing nearer.
     reach = 2 * (2 * _ROUNDS) + 1
     near_object = cv2.dilate((drawn & (labels > 0)).astype(np.uint8),
                              np.ones((reach, reach), np.uint8)).astype(bool)
