@@ -198,7 +198,6 @@ class ShelfCollider:
         return self.link_names[self._obb_link[m[i]]], self.box_names[k[i]]
 
 
-
 def _box_distances(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """(N, B): each point's distance to each axis-aligned box (0 inside it)."""
     gap = np.maximum(lo[None] - points[:, None], 0.0)

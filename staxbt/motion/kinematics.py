@@ -192,9 +192,8 @@ class FetchArm:
     def seeds(self, first: np.ndarray | None = None) -> list[np.ndarray]:
         """IK seeds for a pose far from any known state: ``first`` (if given), home, home
         mirrored left-right, then ``[motion] ik_seeds`` fixed configurations spread over the
-        joint ranges
-        (the same every call, so plans are reproducible). The arm's solutions in front of the
-        shelf fall into several branches; these seeds reach into each."""
+        joint ranges (the same every call, so plans are reproducible). The arm's solutions in
+        front of the shelf fall into several branches; these seeds reach into each."""
         rng = np.random.default_rng(0)
         lo, hi = self.limits.lower, self.limits.upper
         middle, half = (lo + hi) / 2, (hi - lo) / 2

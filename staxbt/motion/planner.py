@@ -49,6 +49,7 @@ from staxbt.motion.tool import WORKING_ROTATION, working_pose
 from staxbt.world.action import Action
 from staxbt.world.objects import ShelfObject
 
+_NO_IK = "no IK solution"  # the knot failure that says the point is out of reach
 _VELOCITY_TOLERANCE = 1e-6  # rad/s: finite-difference noise allowed over a limit
 _RETIME_MARGIN = 0.95  # retime to this fraction of the limit, not onto it
 
@@ -277,10 +278,8 @@ def _track(segment: Segment, q: np.ndarray, arm: FetchArm, config: Config,
         reason, nxt = _knot(segment, s[k], qs, arm, checks, config.motion.max_knot_joint_step)
         if reason is not None:
             position = start + (end - start) * (s[k] / length)
-            error = _failure(segment, f"{reason} at {_fmt(position)}", s[k], position, config)
-            if reason == _NO_IK:
-                error.unsolved = position
-            raise error
+            raise _failure(segment, f"{reason} at {_fmt(position)}", s[k], position, config,
+                           unsolved=reason == _NO_IK)
         qs.append(nxt)
     return _refine(segment, s, np.array(qs), arm, config)
 
@@ -304,9 +303,6 @@ def _knot(segment: Segment, s_k: float, history: list[np.ndarray], arm: FetchArm
     return None, q
 
 
-_NO_IK = "no IK solution"
-
-
 def _solvable(arm: FetchArm, position: np.ndarray, start_q: np.ndarray) -> bool:
     """Whether IK finds the working pose at ``position`` from any of the arm's seeds."""
     pose = working_pose(position)
@@ -314,14 +310,15 @@ def _solvable(arm: FetchArm, position: np.ndarray, start_q: np.ndarray) -> bool:
 
 
 def _failure(segment: Segment, reason: str, s: float, position: np.ndarray,
-             config: Config) -> _PlanError:
-    """A failure at path length ``s`` along a segment; the sample index is that of the
-    segment's timing at the tool's full speed."""
+             config: Config, unsolved: bool = False) -> _PlanError:
+    """A failure at path length ``s`` along a segment (``unsolved``: IK found no solution
+    there); the sample index is that of the segment's timing at the tool's full speed."""
     timing = time_path(segment.length, CartesianLimits.from_config(config.motion),
                        config.motion.sample_period)
     index = int(np.searchsorted(timing.positions[:, 0], s - 1e-12))
     where = s / segment.length if segment.length > 0 else 1.0
-    return _PlanError(KinematicFailure(segment.name, reason, index, as_point(position)), where)
+    return _PlanError(KinematicFailure(segment.name, reason, index, as_point(position)), where,
+                      position if unsolved else None)
 
 
 # --- timing -------------------------------------------------------------------------------

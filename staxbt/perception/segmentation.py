@@ -44,7 +44,9 @@ SHELF_CHROMA = 0.05  # a pixel this close to the shelf's chromaticity may be the
 PLANE_BAND = 0.004  # m: the least tolerance of the shelf-plane test (sensor noise adds)
 JUMP = 0.012  # m: the least depth jump that separates neighbours
 SMALLEST = 40  # px: components smaller than this are specks (edge pixels), not objects
-WINDOW_MARGIN = 4  # px around the opening's box: the 3x3 filters' reach, and a pixel to spare
+# px around the opening's box: the 3x3 filters' reach and the two rows above a segment that
+# the bounds on boxes' backs read (perception.belief), and a pixel to spare.
+WINDOW_MARGIN = 4
 
 
 def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, config: Config) -> np.ndarray:
