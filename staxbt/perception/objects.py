@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from staxbt.config import Config
+from staxbt.perception.pixels import label_means, planes_of
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, segments
 from staxbt.render.projection import column_span
@@ -460,6 +461,9 @@ def _with_supports(fits: dict[int, _Fit], raw: dict[int, _Segment], obs: Observa
                    config: Config) -> list[ObservedObject]:
     supports = {label: _support_of(label, fits, obs.camera, config) for label in fits}
     h_max = max(config.objects.cuboid_height[1], config.objects.cylinder_height[1])
+    # Every segment's mean colour in one pass over the frame.
+    colours = None if obs.rgb is None else label_means(
+        obs.segmentation, planes_of(obs.rgb), int(obs.segmentation.max()) + 1)
     out = []
     for label, fit in fits.items():
         sup = supports[label]
@@ -469,7 +473,7 @@ def _with_supports(fits: dict[int, _Fit], raw: dict[int, _Segment], obs: Observa
         # when the contact was seen, and at most h_max below its top when not.
         low = min(z0, fit.z_low) if sup.seen else max(0.0, fit.top - h_max)
         s = raw[label]
-        colour = obs.rgb[s.rows, s.cols].mean(axis=0) if obs.rgb is not None else (0, 0, 0)
+        colour = colours[label] if colours is not None else (0, 0, 0)
         outer = _grown(fit.outer.with_z(min(low, z0), fit.outer.z1), _noise_slack(config),
                        config)
         out.append(ObservedObject(
@@ -527,11 +531,15 @@ def _clipped(o: ObservedObject, others: list[ObservedObject], tol: float) -> Pri
     x0, x1, y0, y1, z0 = p.x0, p.x1, p.y0, p.y1, p.z0
     for b in (other.inner for other in others if other.label != o.label):
         z = min(a.z1, b.z1) - max(a.z0, b.z0) > tol
+        under = b.z1 <= a.z0 + tol
+        sideways = z and not p.circle  # a fitted circle is already tight in x and y
+        if not (under or sideways):
+            continue
         ys = _span(b, 1, a.x0, a.x1, tol)  # b's y-extent over a's x-range
         xs = _span(b, 0, a.y0, a.y1, tol)
-        if ys is not None and xs is not None and b.z1 <= a.z0 + tol:
+        if ys is not None and xs is not None and under:
             z0 = max(z0, b.z1)  # b lies under it: it cannot reach lower than b's top
-        if not z or p.circle:  # a fitted circle is already tight in x and y
+        if not sideways:
             continue
         if ys is not None and ys[1] <= a.y0 + tol:
             y0 = max(y0, ys[1])  # b stands behind it
