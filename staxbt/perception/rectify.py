@@ -340,9 +340,11 @@ def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
     best = keep[off == least[at]]
     chosen = np.full(size, len(d))
     np.minimum.at(chosen, pixel[best], best)  # a tie goes to the first point
-    # Index len(d), where no point landed, reads the appended "none".
-    depth = np.append(d, np.nan)[chosen]
-    src = np.append(inside, -1)[chosen]
+    landed = np.flatnonzero(chosen < len(d))
+    depth = np.full(size, np.nan)
+    depth[landed] = d[chosen[landed]]
+    src = np.full(size, -1, dtype=inside.dtype)
+    src[landed] = inside[chosen[landed]]
     return depth, src
 
 
