@@ -4,12 +4,12 @@
 (a generated 10-object shelf, seed 0): the sim robot's frames come from the head camera
 (position (0, 1.15, 0.55), tilted 17 degrees down) as a Carmine delivers them, perception
 segments them itself and rectifies them into the level view. Measured on this commit's code:
-with REVEAL's tree (trees/stax_ray_reveal.xml) SUCCESS after 14 steps; with the default tree
-(DARSS) FAILURE at the horizon of 20 (the level camera with the simulator's labels reveals the
-same shelf in 6). It took 9 steps before the arm's links were checked against the believed
-objects and the hand filter kept the candidates the arm can make (issue 16). The outcome is
-sensitive to perception and action generation: with no-op rearrangements allowed on redrawn
-frames (a 1 mm "already there" test) DARSS ran out of its 20 steps even then.
+with the default tree (DARSS) SUCCESS after 6 steps, as the level camera with the simulator's
+labels reveals the same shelf; with REVEAL's tree (trees/stax_ray_reveal.xml) SUCCESS after 9.
+Before rectification took the target's points between a front face's samples for gaps of that
+face (they showed the target where the level view cannot see it), DARSS reached the horizon
+of 20 at visibility 0.22 and REVEAL took 14 steps. The outcome is sensitive to perception and
+action generation (README, 'the head camera').
 """
 
 from __future__ import annotations
@@ -17,8 +17,6 @@ from __future__ import annotations
 import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 from staxbt.config import CAMERA_POSES, DEFAULT, Config
 from staxbt.render.camera import Camera
@@ -54,15 +52,10 @@ def _revealed_by_perception_alone(lines: list[str]) -> None:
 
 
 def test_reveal_on_the_sim_robot_reveals_the_target_from_the_head_camera() -> None:
-    # Measured: SUCCESS after 14 steps, the simulator's exact visibility 1.00.
+    # Measured: SUCCESS after 9 steps, the simulator's exact visibility 1.00.
     _revealed_by_perception_alone(_run("--tree", str(ROOT / "trees" / "stax_ray_reveal.xml")))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DARSS runs out of its 20 steps at visibility 0.22: the target stands behind box6 against "
-    "the left wall, where the arm's hand cannot reach round it, and 12 of the 20 steps (as "
-    "foss --reach runs them, the same hand filter) score 0 for every candidate, so the "
-    "episode's seeded order picks moves that crowd the front of the shelf (README, 'the head "
-    "camera'); REVEAL's look-ahead reveals it (the test above)"))
 def test_the_sim_robot_reveals_the_target_from_the_head_camera() -> None:
+    # Measured: SUCCESS after 6 steps, the simulator's exact visibility 1.00.
     _revealed_by_perception_alone(_run())

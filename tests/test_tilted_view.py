@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import cv2
 import numpy as np
 import pytest
 
@@ -25,7 +26,7 @@ from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, observe_state
 from staxbt.world.geometry import Prism
 
-from helpers import generated
+from helpers import box, generated, make_state, target_at
 
 HEAD_CONFIG = DEFAULT.with_overrides(sensor=CAMERA_POSES["head"])
 LEVEL = Camera.from_config(DEFAULT.camera)
@@ -93,12 +94,50 @@ def test_the_target_occupancy_agrees_between_the_poses() -> None:
     assert max(distances) <= 0.45, distances
 
 
+def _inside(obs: Observation, labels: list[int], px: int = 2) -> np.ndarray:
+    """Pixels at least ``px`` pixels inside the silhouette of one of ``labels`` in ``obs``."""
+    kernel = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
+    out = np.zeros(obs.segmentation.shape, bool)
+    for label in labels:
+        out |= cv2.erode((obs.segmentation == label).astype(np.uint8), kernel).astype(bool)
+    return out
+
+
+@pytest.mark.parametrize("y", [0.05, 0.10, 0.15])
+def test_a_box_in_front_of_the_target_hides_it_in_the_rectified_head_frame(y: float) -> None:
+    # The head camera samples the box's front face in rows about 4 mm apart, the level view
+    # in 3 mm: points of the target behind it land between the face's samples. Until rectify()
+    # took them for gaps of the nearer surface, 12, 14 and 36 target pixels showed inside the
+    # box's silhouette here (y = 0.05, 0.10, 0.15; measured); now 2, 0 and 4, where a gap
+    # row of the face crosses a gap column (a hole there, which the look-up in the source
+    # image fills from the ray that grazes the face's edge).
+    state = make_state([box("front", (0.12, 0.04, 0.12), (0.0, y, 0.0))],
+                       target=target_at(0.0, -0.12))
+    level, head = observe_state(state, LEVEL), observe_state(state, HEAD)
+    assert not (level.segmentation == level.target_label).any()  # the level view sees none
+    drawn = rectify(head, head.segmentation, LEVEL)
+    target = drawn.segmentation == head.target_label
+    front = [label for label, oid in level.labels.items() if oid == "front"]
+    assert (target & _inside(level, front)).sum() <= 4
+
+
+def test_no_rectified_target_pixel_lies_inside_another_objects_silhouette() -> None:
+    # On these 10 shelves (and on 60): no target pixel of the rectified exact head frame lies
+    # 2 px or more inside another object's silhouette in the level render; before points
+    # behind a surface on both sides were taken for gaps, 7 of the 10 had such pixels (15
+    # of 60, 127 pixels).
+    for scene, level, head, _, _ in _perceived():
+        drawn = rectify(head, head.segmentation, LEVEL)
+        others = [label for label in level.labels if label != level.target_label]
+        shown = (drawn.segmentation == head.target_label) & _inside(level, others)
+        assert not shown.any(), (scene.seed, int(shown.sum()))
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    "rectify() splats the head camera's points with a z-buffer: where the head camera samples "
-    "a near object's front face more sparsely than the level view (rows about 4 mm apart on "
-    "the face against 3 mm), points of the target behind it land in the gaps and the level "
-    "view shows target pixels it cannot see: on 7 of these 10 shelves 1 to 39 px (21 of 60), "
-    "a perceived visibility up to 0.14 where the true one is 0"))
+    "a top face's far edge: the head camera sees the back of a low object's top face over "
+    "what stands in front of it, and a point of it lands in the level view's pixel above the "
+    "face's last row, up to half a pixel off the ray that passes over the face: measured on 1 "
+    "of these 10 shelves (26 px in one row, the target's), 3 of 60 (46 px)"))
 def test_the_rectified_head_frame_shows_no_target_pixel_the_level_view_hides() -> None:
     for scene, level, head, _, _ in _perceived():
         drawn = rectify(head, head.segmentation, LEVEL)

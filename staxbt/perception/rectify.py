@@ -8,8 +8,11 @@ pose), and the points are drawn into the level view with a z-buffer, carrying th
 their segment's label.
 
 What the view then lacks: pixels no point lands on. A hole between samples of one surface (the
-two views sample it at different rates) is looked up in the source image; anything else (what
-the level view would see and the camera does not, and the camera's own dropouts) has no depth
+two views sample it at different rates) is looked up in the source image, and so is a pixel
+that a point from behind such a surface landed on (a surface nearer on both sides of it: the
+head camera samples a front face more sparsely than the level view, and the target behind the
+face would show through); anything else (what the level view would see and the camera does
+not, such a gap the source image does not fill, and the camera's own dropouts) has no depth
 and takes the label of its neighbour nearest in depth, so depth restoration redraws it from
 that segment's fitted surfaces, as it does a dropout. ``benchmarks/bench_segmentation.py``
 measures the share of the opening left without depth and the visibility error it costs.
@@ -38,6 +41,7 @@ TOP_BAND = 0.004  # m: how far below a segment's top its points count as its top
 EDGE_STEP = 0.012  # m: a neighbour this much nearer is another surface
 NEAR_PX = 3  # the occupancy's conservative neighbourhood (pixels each way)
 GAP_PX = 2  # a hole this many pixels from a sample is looked up in the source image
+GAP_REACH = 4  # a point with a nearer surface this close on both sides may be in its gap
 _TOP_PIXELS = 8  # a top face seen in fewer pixels bounds nothing
 _ROUNDS = 6  # rounds of label spreading into holes (pixels from a measured neighbour)
 _FOUR = ((0, 1), (0, -1), (1, 0), (-1, 0))  # 4-neighbour offsets (rows, columns)
@@ -83,7 +87,11 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     depth, src = _splat(_gather(points, source), view)
     hit = src >= 0
     src = np.where(hit, source[np.maximum(src, 0)], -1)
-    src = _fill_from_source(depth, src, usable, points, obs.camera, view)
+    gaps = _in_gaps(depth, view)
+    nearest = _surface_around(np.where(gaps, np.nan, depth), view)
+    # A gap the source image does not show the nearer surface in stays a hole: what is behind
+    # a surface on both sides is not taken for seen.
+    src = _fill_from_source(nearest, np.where(gaps, -1, src), usable, points, obs.camera, view)
     have = src >= 0
     shape = (view.height, view.width)
     depth_out = np.full(view.height * view.width, np.nan)
@@ -348,18 +356,56 @@ def _splat(points: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray]:
     return depth, src
 
 
-def _fill_from_source(depth: np.ndarray, src: np.ndarray, usable: np.ndarray, points: np.ndarray,
-                      camera: Camera, view: Camera) -> np.ndarray:
-    """View pixels no point landed on, looked up in the source image: a depth guessed from
-    the nearest surface around, projected into the camera, names the source pixel that
-    should show it; kept when that pixel's own point lands within a pixel of the view
-    pixel (the same surface, not something in front of or behind it)."""
-    shape = (view.height, view.width)
-    near = np.where(np.isnan(depth), np.inf, depth).reshape(shape).astype(np.float32)
-    guess = cv2.erode(near, np.ones((2 * GAP_PX + 1, 2 * GAP_PX + 1), np.uint8))
+def _in_gaps(depth: np.ndarray, view: Camera) -> np.ndarray:
+    """View pixels whose point lies behind a nearer surface on both sides, along the row or
+    the column, within ``GAP_REACH`` pixels: where the camera sampled that surface more
+    sparsely than the view does, a point from behind it lands between its samples (the target
+    behind a front face, seen from above, would show through)."""
+    near = _image(depth, view, np.inf)
+    behind = np.zeros(near.shape, bool)
+    for before, after in _GAP_SIDES:
+        sides = [cv2.erode(near, kernel, anchor=anchor) for kernel, anchor in (before, after)]
+        behind |= np.maximum(*sides) < near - EDGE_STEP
+    return (behind & np.isfinite(near)).ravel()
+
+
+def _sides(reach: int) -> tuple[tuple[tuple[np.ndarray, tuple[int, int]], ...], ...]:
+    """Per axis (columns, rows), the kernels and anchors whose erosion is the nearest depth
+    within ``reach`` pixels before and after a pixel (the pixel itself left out)."""
+    line = np.ones(reach + 1, np.uint8)
+    before, after = line.copy(), line.copy()
+    before[-1] = after[0] = 0
+    column = ((before[:, None], (0, reach)), (after[:, None], (0, 0)))
+    row = ((before[None], (reach, 0)), (after[None], (0, 0)))
+    return column, row
+
+
+_GAP_SIDES = _sides(GAP_REACH)
+
+
+def _image(depth: np.ndarray, view: Camera, none: float) -> np.ndarray:
+    """Flat view ``depth`` as a float32 image, ``none`` where NaN (for OpenCV's morphology)."""
+    return np.where(np.isnan(depth), none, depth).reshape(view.height, view.width) \
+        .astype(np.float32)
+
+
+def _surface_around(depth: np.ndarray, view: Camera) -> np.ndarray:
+    """Per view pixel, the depth of the nearest point within ``GAP_PX`` pixels; inf where
+    none."""
+    kernel = np.ones((2 * GAP_PX + 1, 2 * GAP_PX + 1), np.uint8)
+    return cv2.erode(_image(depth, view, np.inf), kernel)
+
+
+def _fill_from_source(guess: np.ndarray, src: np.ndarray, usable: np.ndarray,
+                      points: np.ndarray, camera: Camera, view: Camera) -> np.ndarray:
+    """View pixels no point landed on (``src`` -1), looked up in the source image: a depth
+    ``guess`` (a surface around), projected into the camera, names the source pixel that
+    should show it; kept when that pixel's own point lands within a pixel of the view pixel
+    (the same surface, not something in front of or behind it)."""
     todo = np.flatnonzero((src < 0) & np.isfinite(guess.ravel()))
     if not len(todo):
         return src
+    shape = (view.height, view.width)
     rows, cols = np.divmod(todo, view.width)
     # Each pixel's ray at unit depth, as the unprojection of a depth of 1 minus the centre.
     ray = np.stack([(c + np.broadcast_to(d, shape)[rows, cols]) - c
