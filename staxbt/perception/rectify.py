@@ -76,13 +76,20 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     no depth, RGB, and ``segmentation``'s labels carried along. ``sensor``: the camera's
     noise model, to leave out readings that disagree with their own segment around them."""
     z = depth_metres(obs.depth)
-    if sensor is not None and sensor.model != "ideal":
-        z = _without_strays(z, segmentation, sensor)
+    # What follows up to the splat changes objects' pixels only (and reads their segments'
+    # neighbours): it runs on the objects' box of the frame.
+    box = _objects_box(segmentation)
+    seg = segmentation[box]
+    if sensor is not None and sensor.model != "ideal" and seg.size:
+        z[box] = _without_strays(z[box], seg, sensor)
     measured = np.isfinite(z)
-    z = _borrowed_depth(z, segmentation)
+    if seg.size:
+        z[box] = _borrowed_depth(z[box], seg)
     valid = np.isfinite(z)
     points = obs.camera.unproject(np.where(valid, z, 0.0))
-    usable = valid & ~_faces_away(points, valid, segmentation, view)
+    usable = valid.copy()
+    if seg.size:
+        usable[box] &= ~_faces_away(points[box], valid[box], seg, view)
     source = np.flatnonzero(usable.ravel())
     depth, src = _splat(_gather(points, source), view)
     hit = src >= 0
@@ -117,6 +124,18 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     depth_out = depth_out.reshape(shape)
     labels = _spread_labels(labels.reshape(shape), depth_out, have.reshape(shape))
     return Observation(rgb.reshape(*shape, 3), depth_out.astype(np.float32), labels, view)
+
+
+def _objects_box(segmentation: np.ndarray) -> tuple[slice, slice]:
+    """The bounding box of the objects' pixels (labels above 0) and one pixel round it; an
+    empty box when there are none."""
+    rows = np.flatnonzero(segmentation.any(axis=1))
+    cols = np.flatnonzero(segmentation.any(axis=0))
+    if not len(rows):
+        return slice(0, 0), slice(0, 0)
+    h, w = segmentation.shape
+    return (slice(max(rows[0] - 1, 0), min(rows[-1] + 2, h)),
+            slice(max(cols[0] - 1, 0), min(cols[-1] + 2, w)))
 
 
 def _gather(points: np.ndarray, index: np.ndarray) -> np.ndarray:
