@@ -124,8 +124,8 @@ def test_a_box_in_front_of_the_target_hides_it_in_the_rectified_head_frame(y: fl
 def test_no_rectified_target_pixel_lies_inside_another_objects_silhouette() -> None:
     # On these 10 shelves (and on 60): no target pixel of the rectified exact head frame lies
     # 2 px or more inside another object's silhouette in the level render; before points
-    # behind a surface on both sides were taken for gaps, 7 of the 10 had such pixels (15
-    # of 60, 127 pixels).
+    # behind a surface on both sides were taken for gaps, 5 of the 10 had such pixels (82
+    # pixels; 15 of 60, 127 pixels).
     for scene, level, head, _, _ in _perceived():
         drawn = rectify(head, head.segmentation, LEVEL)
         others = [label for label in level.labels if label != level.target_label]
