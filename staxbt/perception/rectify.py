@@ -76,8 +76,8 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     no depth, RGB, and ``segmentation``'s labels carried along. ``sensor``: the camera's
     noise model, to leave out readings that disagree with their own segment around them."""
     z = depth_metres(obs.depth)
-    # What follows up to the splat changes objects' pixels only (and reads their segments'
-    # neighbours): it runs on the objects' box of the frame.
+    # Strays, borrowed depths and faces turned away are objects' pixels (read with their own
+    # segment's neighbours): they are looked for in the objects' box of the frame alone.
     box = _objects_box(segmentation)
     seg = segmentation[box]
     if sensor is not None and sensor.model != "ideal" and seg.size:
