@@ -91,8 +91,6 @@ def restore(obs: Observation, config: Config) -> Restored:
     inner[:, :-1] &= seg[:, :-1] == seg[:, 1:]
     lower = _lower_medians(seg, depth)
     for label, rows, cols in segments(obs.segmentation):
-        if label == SHELF_LABEL:
-            continue
         d, shape, sure = _restore_segment(rows, cols, depth[rows, cols], inner[rows, cols],
                                           lower[rows, cols], cam, config)
         out[rows, cols] = np.minimum(d, background[rows, cols])  # nothing lies behind the shelf

@@ -29,7 +29,6 @@ from staxbt.perception.pixels import label_means, planes_of
 from staxbt.render.camera import Camera
 from staxbt.render.observation import Observation, segments
 from staxbt.render.projection import column_span
-from staxbt.render.renderer import SHELF_LABEL
 from staxbt.world.geometry import Prism, box, cylinder
 from staxbt.world.objects import FLOOR
 
@@ -121,7 +120,7 @@ def estimate_objects(obs: Observation, config: Config, target: set[int] | None =
     never cast: the camera that took it saw the object from elsewhere); ``backs`` then bound the
     labels' backs as that camera saw them (:func:`staxbt.perception.rectify.seen_backs`).
     """
-    skip = {SHELF_LABEL} | (target or set())
+    skip = set(target or ())
     if obs.target_label is not None:
         skip.add(obs.target_label)
     seg = obs.segmentation

@@ -282,7 +282,7 @@ def _join_pieces(labels: np.ndarray, planes: np.ndarray, points: np.ndarray,
     stats = {}
     measured = np.where(np.isfinite(points[..., 0]), labels, 0)
     for label, rows, cols in segments(measured):
-        if label == 0 or len(rows) < SMALLEST:
+        if len(rows) < SMALLEST:
             continue
         p = np.sort(points[rows, cols], axis=0)  # 2nd and 98th percentiles, robust to strays
         lo, hi = _percentile(p, 0.02), _percentile(p, 0.98)
