@@ -95,7 +95,7 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     hit = src >= 0
     src = np.where(hit, source[np.maximum(src, 0)], -1)
     gaps = _in_gaps(depth, view)
-    nearest = _surface_around(np.where(gaps, np.nan, depth), view)
+    nearest = _nearest_within(_image(np.where(gaps, np.nan, depth), view), GAP_PX)
     # A gap the source image does not show the nearer surface in stays a hole: what is behind
     # a surface on both sides is not taken for seen.
     src = _fill_from_source(nearest, np.where(gaps, -1, src), usable, points, obs.camera, view)
@@ -380,7 +380,7 @@ def _in_gaps(depth: np.ndarray, view: Camera) -> np.ndarray:
     the column, within ``GAP_REACH`` pixels: where the camera sampled that surface more
     sparsely than the view does, a point from behind it lands between its samples (the target
     behind a front face, seen from above, would show through)."""
-    near = _image(depth, view, np.inf)
+    near = _image(depth, view)
     behind = np.zeros(near.shape, bool)
     for before, after in _GAP_SIDES:
         sides = [cv2.erode(near, kernel, anchor=anchor) for kernel, anchor in (before, after)]
@@ -402,23 +402,22 @@ def _sides(reach: int) -> tuple[tuple[tuple[np.ndarray, tuple[int, int]], ...], 
 _GAP_SIDES = _sides(GAP_REACH)
 
 
-def _image(depth: np.ndarray, view: Camera, none: float) -> np.ndarray:
-    """Flat view ``depth`` as a float32 image, ``none`` where NaN (for OpenCV's morphology)."""
-    return np.where(np.isnan(depth), none, depth).reshape(view.height, view.width) \
+def _image(depth: np.ndarray, view: Camera) -> np.ndarray:
+    """Flat view ``depth`` as a float32 image, inf where NaN (for OpenCV's morphology)."""
+    return np.where(np.isnan(depth), np.inf, depth).reshape(view.height, view.width) \
         .astype(np.float32)
 
 
-def _surface_around(depth: np.ndarray, view: Camera) -> np.ndarray:
-    """Per view pixel, the depth of the nearest point within ``GAP_PX`` pixels; inf where
-    none."""
-    kernel = np.ones((2 * GAP_PX + 1, 2 * GAP_PX + 1), np.uint8)
-    return cv2.erode(_image(depth, view, np.inf), kernel)
+def _nearest_within(image: np.ndarray, px: int) -> np.ndarray:
+    """Each pixel of a float32 depth ``image`` (inf for none) as near as the nearest within
+    ``px`` pixels each way."""
+    return cv2.erode(image, np.ones((2 * px + 1, 2 * px + 1), np.uint8))
 
 
 def _fill_from_source(guess: np.ndarray, src: np.ndarray, usable: np.ndarray,
                       points: np.ndarray, camera: Camera, view: Camera) -> np.ndarray:
     """View pixels no point landed on (``src`` -1), looked up in the source image: a depth
-    ``guess`` (a surface around), projected into the camera, names the source pixel that
+    ``guess`` (the nearest surface around), projected into the camera, names the source pixel that
     should show it; kept when that pixel's own point lands within a pixel of the view pixel
     (the same surface, not something in front of or behind it)."""
     todo = np.flatnonzero((src < 0) & np.isfinite(guess.ravel()))
@@ -448,9 +447,8 @@ def nearest_around(depth: np.ndarray) -> np.ndarray:
     two of the camera's samples (a top face seen at a grazing angle spans rows the camera
     sampled sparsely), a sample from behind shows through; taking it would claim a line of
     sight past the surface and rule out target poses that are possible."""
-    far = np.where(np.isfinite(depth), depth, np.inf).astype(np.float32)
-    size = 2 * NEAR_PX + 1
-    near = cv2.erode(far, np.ones((size, size), np.uint8))
+    near = _nearest_within(np.where(np.isfinite(depth), depth, np.inf).astype(np.float32),
+                           NEAR_PX)
     return np.where(np.isfinite(near), near, depth).astype(depth.dtype)
 
 
