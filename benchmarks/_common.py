@@ -15,9 +15,23 @@ def single_threaded() -> None:
         os.environ.setdefault(var, "1")
 
 
-def one_core() -> None:
-    """Run on a single CPU core with single-threaded numerical libraries."""
+_SET_UP = False
+
+
+def one_core(keep_memory: bool = True) -> None:
+    """Run on a single CPU core with single-threaded numerical libraries, and the allocator
+    set as every ``python -m staxbt.<tool>`` sets it (``staxbt.memory``) unless not
+    ``keep_memory`` (glibc's defaults, to measure what that setting is worth). The first call
+    decides: a benchmark module imported by another one leaves its setting alone."""
+    global _SET_UP
+    if _SET_UP:
+        return
+    _SET_UP = True
     single_threaded()
+    if keep_memory:
+        from staxbt.memory import keep_freed_memory
+
+        keep_freed_memory()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 

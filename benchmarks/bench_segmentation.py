@@ -14,8 +14,9 @@ generated shelves of 6, 10 and 16 objects (``--count`` each, seeded):
 * stacks split: pairs (upper, lower) of ``scene.state.support``, both >= 50 px visible, each
   matched by its own segment;
 * segmentation time (median over the shelves, one core);
-* the whole belief update of one 16-object frame with RGB-D segmentation (``perceive``,
-  median of 7, one core), restoration and (head) rectification included.
+* the whole belief update of a 16-object frame with RGB-D segmentation (``perceive``, one
+  core), restoration and (head) rectification included: per frame of ``PERCEIVE_FRAMES``
+  shelves, the median of 7 runs; the median over the frames and the slowest frame.
 
 And per pose: the share of the level view's object pixels (level render's truth) left without
 depth by rectifying an exact head frame; the mean |error| of the perceived target visibility
@@ -105,19 +106,25 @@ def accuracy(config: Config, n: int, count: int) -> Scores:
     return out
 
 
-def perceive_ms(config: Config, repeat: int = 7) -> float:
-    """Median time of the whole belief update of one 16-object frame, RGB-D segmentation."""
+PERCEIVE_FRAMES = 6
+
+
+def perceive_ms(config: Config, repeat: int = 7) -> tuple[float, float]:
+    """Whole belief update of a 16-object frame, RGB-D segmentation: the median over
+    ``PERCEIVE_FRAMES`` frames of each frame's median time, and the slowest frame's (ms)."""
     camera = Camera.sensing(config.camera, config.sensor)
-    scene = _scenes(16, 1, 600)[0]
-    frame = without_segmentation(Sensor(config.sensor, scene.seed).apply(
-        observe_state(scene.state, camera)))
-    perceive(frame, config)  # warm the caches (occupancy tables)
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        perceive(frame, config)
-        times.append(time.perf_counter() - start)
-    return 1000 * statistics.median(times)
+    per_frame = []
+    for scene in _scenes(16, PERCEIVE_FRAMES, 600):
+        frame = without_segmentation(Sensor(config.sensor, scene.seed).apply(
+            observe_state(scene.state, camera)))
+        perceive(frame, config)  # warm the caches (occupancy tables)
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            perceive(frame, config)
+            times.append(time.perf_counter() - start)
+        per_frame.append(1000 * statistics.median(times))
+    return statistics.median(per_frame), max(per_frame)
 
 
 def rectification_loss(config: Config, count: int) -> float:
@@ -189,13 +196,14 @@ def main(argv: list[str] | None = None) -> None:
         loss = rectification_loss(config, args.count) if pose != "level" else None
         extras.append((pose, perceive_ms(config), loss,
                        *visibility_errors(config, 2 * args.count)))
-    print("\n| pose | perceive, 16 objects, rgbd (median ms) | level object px without depth "
+    print(f"\n| pose | perceive, 16 objects, rgbd (ms: median over {PERCEIVE_FRAMES} frames, "
+          "slowest) | level object px without depth "
           "after rectifying | visibility mean abs error (partly visible frames) | hidden "
           "target perceived as seen |")
     print("|---|---|---|---|---|")
-    for pose, ms, loss, err, frames, seen, hidden in extras:
+    for pose, (ms, slowest), loss, err, frames, seen, hidden in extras:
         lost = "-" if loss is None else f"{loss:.3f}"
-        print(f"| {pose} | {ms:.1f} | {lost} | {err:.3f} ({frames} frames) | "
+        print(f"| {pose} | {ms:.1f}, {slowest:.1f} | {lost} | {err:.3f} ({frames} frames) | "
               f"{seen:.3f} ({hidden} frames) |")
 
 

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from staxbt.config import DEFAULT, Config, ConfigError
+from staxbt.memory import keep_freed_memory
 from staxbt.world.generate import GenerationError
 from staxbt.world.scene import SceneError
 
@@ -54,6 +55,7 @@ def load_config(path: Path | None) -> Config:
 
 def run_cli(body: Callable[[], int]) -> int:
     """Run a command body, turning bad input into one line and exit status 2."""
+    keep_freed_memory()  # before the first frame: every command may perceive
     try:
         return body()
     except BAD_INPUT_ERRORS as exc:

@@ -118,12 +118,23 @@ def rectify(obs: Observation, segmentation: np.ndarray, view: Camera,
     depth_out[have] = np.where(measured.ravel()[picked], d, np.nan)
     labels = np.zeros(view.height * view.width, np.int32)
     labels[have] = segmentation.ravel()[picked]
-    rgb = np.zeros((view.height * view.width, 3), np.uint8)
-    if obs.rgb is not None:
-        rgb[have] = np.take(obs.rgb.reshape(-1, 3), picked, axis=0)
     depth_out = depth_out.reshape(shape)
     labels = _spread_labels(labels.reshape(shape), depth_out, have.reshape(shape))
-    return Observation(rgb.reshape(*shape, 3), depth_out.astype(np.float32), labels, view)
+    return Observation(_colours(obs.rgb, have, picked, shape), depth_out.astype(np.float32),
+                       labels, view)
+
+
+def _colours(rgb: np.ndarray | None, have: np.ndarray, picked: np.ndarray,
+             shape: tuple[int, int]) -> np.ndarray:
+    """The view's RGB: source pixel ``picked`` at each ``have`` pixel, black elsewhere. Plane by
+    plane: a masked write of (N, 3) rows runs several times slower."""
+    planes = []
+    for k in range(3):
+        plane = np.zeros(have.shape, np.uint8)
+        if rgb is not None:
+            plane[have] = rgb[..., k].ravel()[picked]
+        planes.append(plane.reshape(shape))
+    return np.stack(planes, axis=-1)
 
 
 def _objects_box(segmentation: np.ndarray) -> tuple[slice, slice]:
