@@ -83,3 +83,38 @@ def test_inner_inside_truth_inside_outer_on_generated_scenes(n):
                 truth = state.support[oid]
                 guess = e.support if not isinstance(e.support, int) else obs.labels[e.support]
                 assert guess == truth
+
+
+def test_a_stack_is_found_when_its_bases_restored_top_reads_high():
+    """The base's restored top stands a few rows above its measured pixels (holes above its
+    face drawn at its front's depth, edge readings floating over it): what rests on it is
+    tested against the measured top as well. A hand-built pair of fits, as the frame of
+    bench shelf 74 (16 objects, head pose, ``carmine``, RGB-D) gave them: the base's top read
+    0.1605 m, its measured top 0.1537 m, and the box on it starts at 0.147 m (true: 0.147)."""
+    import numpy as np
+
+    from staxbt.perception.objects import _Fit, _support_of
+    from staxbt.render.camera import Camera
+    from staxbt.world.geometry import box as prism
+
+    carmine = DEFAULT.with_overrides(sensor={"model": "carmine"})
+    pixel = 0.0035
+
+    def fit(inner, outer, top, z_low, contact):
+        return _Fit("cuboid", inner, outer, inner.y1, top, True, True, (True, True), z_low,
+                    False, False, pixel, np.array(contact), frozenset())
+
+    base = fit(prism(0.08, 0.19, 0.15, 0.20, 0.0, 0.1537), prism(0.07, 0.21, 0.04, 0.20, 0.0,
+                                                                  0.165), 0.1605, 0.0,
+               [(0.1, 0.2), (0.15, 0.2)])
+    upper = fit(prism(0.09, 0.18, 0.15, 0.20, 0.147, 0.268),
+                prism(0.08, 0.20, 0.09, 0.20, 0.147, 0.272), 0.268, 0.147,
+                [(0.10, 0.198), (0.14, 0.198), (0.17, 0.198)])
+    support = _support_of(2, {1: base, 2: upper}, Camera.from_config(DEFAULT.camera), carmine)
+    assert (support.on, support.seen) == (1, True)
+    # Read off the restored top alone, the contact lies a row and a half too low: it rests on
+    # nothing the frame shows.
+    high = fit(prism(0.08, 0.19, 0.15, 0.20, 0.0, 0.1605), base.outer, 0.1605, 0.0,
+               [(0.1, 0.2), (0.15, 0.2)])
+    assert _support_of(2, {1: high, 2: upper}, Camera.from_config(DEFAULT.camera),
+                       carmine).on is None

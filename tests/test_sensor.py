@@ -217,6 +217,35 @@ def test_restoration_recovers_hand_built_surfaces():
             assert np.array_equal(restored.observation.depth[background], obs.depth[background])
 
 
+def test_a_hole_given_to_a_segment_is_never_measured():
+    """Rows above a tall box's front, in its segment but with no reading (a rectified frame's
+    label spreading gives holes to the nearest segment): restored, they are drawn at the
+    front's depth, and if taken for measured they would raise the box's certain top by their
+    rows (by 10 mm here, and the stack test then missed what rests on such a box)."""
+    from staxbt.perception.depth import restore
+
+    from helpers import box, make_state, target_at
+
+    obs = observe(make_state([box("b", (0.12, 0.08, 0.30), (0.1, 0.05, 0.0))],
+                             target=target_at(0.25, -0.2)))
+    label = next(k for k, v in obs.labels.items() if v == "b")
+    rows, cols = np.nonzero(obs.segmentation == label)
+    top_row = rows.min()
+    for seed in range(3):
+        frame = Sensor(CARMINE.sensor, seed).apply(obs)
+        holes = np.zeros(obs.segmentation.shape, bool)
+        holes[top_row - 3:top_row, cols.min() + 2:cols.max() - 1] = True
+        depth = np.where(holes, np.nan, depth_metres(frame.depth)).astype(np.float32)
+        seg = np.where(holes, label, frame.segmentation)
+        restored = restore(dataclasses.replace(frame, depth=depth, segmentation=seg), CARMINE)
+        assert not restored.measured[holes].any()
+        mine = (restored.observation.segmentation == label) & restored.measured
+        r = np.nonzero(mine)[0]
+        z = CAMERA.position[2] + CAMERA.row_slope(r) * restored.observation.depth[mine]
+        pixel = float(restored.observation.depth[mine].max()) / CAMERA.fy
+        assert z.max() <= 0.30 + pixel, seed
+
+
 def test_a_contradicting_frame_restarts_the_history():
     from staxbt.perception.occupancy import history
 

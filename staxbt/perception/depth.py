@@ -148,7 +148,8 @@ def _restore_segment(rows: np.ndarray, cols: np.ndarray, d: np.ndarray, inner: n
     # descend by less than 1 in 10, a millimetre of height is over a centimetre of depth.
     steep = np.abs(cam.row_slope(rows)) >= _STEEP_TOP
     side_sure = np.isin(cols, columns.u) if columns is not None else np.zeros_like(on_top)
-    sure = np.where(on_top, steep, side_sure)
+    # A hole (no reading) given to the segment may lie beyond the object: never measured.
+    sure = np.where(on_top, steep, side_sure) & ok
     return depth, shape, sure
 
 

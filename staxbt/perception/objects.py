@@ -617,12 +617,15 @@ def _support_of(label: int, fits: dict[int, _Fit], cam: Camera, config: Config) 
             continue  # sticks out beyond it in x
         if fit.front > f.outer.y1 + tol or fit.inner.y0 < f.outer.y0 - tol:
             continue  # reaches in front of it or behind it
-        if f.top < cam.position[2] - tol and f.top - eps <= fit.z_low <= f.top + fit.pixel + eps:
+        # The top's measured pixels may sit lower than its restored ones (a hole the segment
+        # was given above its face, drawn at its front's depth, reads as a higher top).
+        low_top = min(f.inner.z1, f.top)
+        if f.top < cam.position[2] - tol and low_top - eps <= fit.z_low <= f.top + fit.pixel + eps:
             if _inside(f.inner, fit.contact, tol):  # the contact lies on the candidate's top
                 resting.append((abs(fit.z_low - f.top), other))
             else:  # or just behind it: the sightline over its back edge looks the same
                 maybe.append(other)
-        elif fit.z_low >= f.top - eps and (fit.below - {other, 0, -1}
+        elif fit.z_low >= low_top - eps and (fit.below - {other, 0, -1}
                                            or f.top >= cam.position[2] - tol):
             maybe.append(other)  # the contact is hidden, by a third object or by its edge
     if resting:
