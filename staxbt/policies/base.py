@@ -35,10 +35,10 @@ class PolicyBase:
     config: Config
     camera: Camera
     params: dict[str, Any] = field(default_factory=dict)
-    # What the robot's arm can make, from the belief (a robot's ReachFilter; None: any
-    # action): the candidates pass it before they are ranked. Whoever pairs the policy with
-    # a robot sets it (the trial's context, the episode loop).
-    reach: Callable[[Belief, list[Action]], list[Action]] | None = None
+    # What the robot's arm can make, from the belief or from a predicted planning scene (a
+    # robot's ReachFilter; None: any action): the candidates pass it before they are ranked.
+    # Whoever pairs the policy with a robot sets it (the trial's context, the episode loop).
+    reach: Callable[[Belief | PlanningScene, list[Action]], list[Action]] | None = None
     name: ClassVar[str] = ""
     # name -> (type, default, doc[, (min, max)])
     PARAMS: ClassVar[dict[str, tuple]] = {}

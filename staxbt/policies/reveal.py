@@ -28,68 +28,28 @@ It reads the belief alone.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
 
-from staxbt.actions.generate import FULL, generate_actions
+from staxbt.actions.generate import FULL
 from staxbt.actions.planning import PlanningObject, PlanningScene, scene_from_belief
-from staxbt.actions.prediction import View
 from staxbt.perception.belief import Belief
 from staxbt.perception.occupancy import occupancy_model
 from staxbt.policies.base import PolicyBase, register
 from staxbt.policies.darss import support_reduction
-from staxbt.policies.mctsss import Node, label_columns, predicted_images, root_node
+from staxbt.policies.lookahead import after_move, freed_by
+from staxbt.policies.mctsss import Node, root_node
 from staxbt.policies.scoring import column_support, prefix_sums
 from staxbt.render.raycast import cast_prism
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism
-from staxbt.world.objects import FLOOR
 from staxbt.world.state import ShelfState
-
-
-def after_move(node: Node, label: int, before: PlanningObject,
-               action: Action | None = None) -> Node:
-    """The predicted frame after ``action`` moves the object (``None``: taken away); its old
-    pixels show the empty shelf."""
-    problem = node.problem
-    moved = None if action is None else before.inner.shifted(action.dx, action.dy, action.dz)
-    depth, seg = predicted_images(node.depth, node.segmentation, label, moved, 2,
-                                  problem.camera, problem.background)
-    cols = np.flatnonzero((depth != node.depth).any(axis=0))
-    view = node.model.changed_view(node.view, depth, cols)
-    name = action.object_id if action else str(label)
-    return Node(problem, node.model, depth, seg, view, node.moved | {name}, node,
-                (cols, before.inner, moved))
 
 
 def shown(alive: np.ndarray, node: Node, ratio: float) -> np.ndarray:
     """The poses of ``alive`` that ``node``'s frame shows (a column of them is seen)."""
     return alive & (node.tables(ratio).bad > 0)
-
-
-def moved_scene(scene: PlanningScene, action: Action, node: Node) -> PlanningScene:
-    """The planning scene after ``action``, as the predicted frame ``node`` shows it."""
-    by_id = {o.id: o for o in scene.objects}
-    o = by_id[action.object_id]
-    support = action.support if action.is_suction else FLOOR
-    below = () if support == FLOOR else (by_id[support].inner.area, *by_id[support].below_areas)
-    freed = o.support if not any(q.support == o.support for q in scene.objects
-                                 if q.id != o.id) else None
-    objects = []
-    for p in scene.objects:
-        if p.id == o.id:
-            d = (action.dx, action.dy, action.dz)
-            p = replace(p, outer=p.outer.shifted(*d), inner=p.inner.shifted(*d),
-                        support=support, below_areas=below)
-        elif p.id == support:
-            p = replace(p, is_top=False)
-        elif p.id == freed:
-            p = replace(p, is_top=True)
-        objects.append(replace(p, columns=None if p.label is None
-                               else label_columns(node.segmentation, p.label)))
-    return replace(scene, objects=tuple(objects), view=View(node.depth, node.segmentation))
 
 
 _ENABLING = 8  # objects whose best move is checked for the blocked objects it would free
@@ -243,8 +203,8 @@ class Reveal(PolicyBase):
             action = actions[i]
             o = objects[action.object_id]
             node = after_move(root, o.label, o, action)
-            after = moved_scene(scene, action, node)
-            freed = {a.object_id for a in generate_actions(after, self.config, self.camera,
-                                                           FULL, only=blocked)}
+            after, moves = freed_by(scene, action, node, self.config, self.camera, FULL,
+                                    blocked, self.reach)
+            freed = {a.object_id for a in moves}
             out.append((i, node, [p for p in after.objects if p.id in freed]))
         return out

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from staxbt.actions.planning import PlanningScene
 from staxbt.config import Config
 from staxbt.motion.collision import ShelfBox, shelf_boxes
 from staxbt.motion.hand import path_samples
@@ -53,6 +54,7 @@ from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
 from staxbt.motion.timing import Timing
 from staxbt.perception.belief import Belief
 from staxbt.world.action import Action
+from staxbt.world.geometry import Prism
 from staxbt.world.objects import ShelfObject
 
 
@@ -144,10 +146,13 @@ def estimate(belief: Belief, object_id: str) -> ShelfObject | None:
     if not belief.has(object_id):
         return None
     o = belief.object(object_id)
-    p = o.outer
-    size = (p.x1 - p.x0, p.y1 - p.y0, max(o.top, p.z0 + 1e-3) - p.z0)
+    return _planners(object_id, o.outer, o.top, o.shape == "cylinder")
+
+
+def _planners(object_id: str, p: Prism, top: float, cylinder: bool) -> ShelfObject:
+    size = (p.x1 - p.x0, p.y1 - p.y0, max(top, p.z0 + 1e-3) - p.z0)
     centre = ((p.x0 + p.x1) / 2, (p.y0 + p.y1) / 2, p.z0)
-    if o.shape == "cylinder":
+    if cylinder:
         return ShelfObject.make_cylinder(object_id, size[0] / 2, size[2], centre)
     return ShelfObject.cuboid(object_id, size, centre)
 
@@ -172,9 +177,17 @@ class ReachFilter:
         self.shelf = tuple(shelf_boxes(config.shelf, config.sim.shelf_elevation))
         self._shelf_parts = frozenset(b.name for b in self.shelf)
 
-    def __call__(self, belief: Belief, actions: list[Action]) -> list[Action]:
-        boxes = _boxes(belief)
-        return [a for a in actions if self.why_not(belief, a, boxes) is None]
+    def __call__(self, source: Belief | PlanningScene, actions: list[Action]) -> list[Action]:
+        """The actions the hand can make, on a belief or on a planning scene (a policy's
+        prediction of the shelf after a move: its objects' outer prisms and tops)."""
+        if isinstance(source, Belief):
+            boxes = _boxes(source)
+            return [a for a in actions if self.why_not(source, a, boxes) is None]
+        objects = {o.id: o for o in source.objects}
+        boxes = {o.id: ShelfBox.of_prism(o.id, o.outer) for o in source.objects}
+        return [a for a in actions if a.object_id in objects and self._why_not(
+            _planners(a.object_id, objects[a.object_id].outer, objects[a.object_id].inner.z1,
+                      objects[a.object_id].outer.circle), a, boxes) is None]
 
     def why_not(self, belief: Belief, action: Action,
                 boxes: dict[str, ShelfBox] | None = None) -> str | None:
@@ -183,12 +196,15 @@ class ReachFilter:
         obj = estimate(belief, action.object_id)
         if obj is None:
             return f"{action.object_id} is not in the belief"
+        return self._why_not(obj, action, _boxes(belief) if boxes is None else boxes)
+
+    def _why_not(self, obj: ShelfObject, action: Action,
+                 boxes: dict[str, ShelfBox]) -> str | None:
         try:
             segments = tool_path(action, obj, self.config)
         except ValueError as exc:
             return str(exc)
         tcps, names = path_samples(segments, self.config.motion.ik_step)
-        boxes = _boxes(belief) if boxes is None else boxes
         objects = tuple(b for oid, b in boxes.items() if oid != action.object_id)
         tool = {("bluction_link", b.name) for b in objects}
         hit = self.hand.first_hit(tcps, self.shelf + objects, self.config.motion.collision_margin,

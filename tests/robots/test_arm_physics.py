@@ -207,3 +207,60 @@ def test_the_torsos_range_in_the_config_is_the_urdfs() -> None:
     assert np.abs(timing.velocities).max() <= limits.velocity + 1e-9
     with pytest.raises(ValueError, match="torso height"):
         torso_move(0.0, 0.5, CONFIG.motion.sample_period)
+
+
+def test_the_reach_filter_reads_a_predicted_planning_scene_too() -> None:
+    # On the belief's own planning scene it refuses what it refuses on the belief; on the
+    # scene predicted after "f" is taken out of the palm's way, it allows it.
+    from staxbt.actions.planning import scene_from_belief
+
+    reach = ReachFilter(CONFIG)
+    crowded = perceive(SimRobot(CONFIG, Scene(PALM_SHELF)).observe(), CONFIG)
+    scene = scene_from_belief(crowded)
+    assert reach(scene, [REARRANGE]) == []
+    moved = tuple(replace(o, outer=o.outer.shifted(0.25, 0.0, 0.0),
+                          inner=o.inner.shifted(0.25, 0.0, 0.0)) if o.id == "f" else o
+                  for o in scene.objects)
+    assert reach(replace(scene, objects=moved), [REARRANGE]) == [REARRANGE]
+
+
+def test_where_no_move_reduces_anything_darss_enabling_first_moves_what_frees_the_occluder():
+    # The target hides behind "a", which the palm cannot reach past "f"; "g" stands aside.
+    # No move the arm can make reduces anything (none is of "a"); with enabling=1 DARSS ranks,
+    # among the moves tied at the best score, every one that lets the arm reach "a" next
+    # before those that do not. Without it the episode's seeded tie order decides, and here
+    # puts a g move first.
+    from staxbt.policies.darss import support_reduction
+    from staxbt.robots.foss import FossRobot
+    from staxbt.world.first_order import apply_action
+
+    from helpers import target_at
+
+    config = CONFIG.with_overrides(motion={"foss_reach": True})
+    state = make_state([box("a", (0.08, 0.06, 0.12), (0.0, -0.15, 0.0)), FRONT,
+                        box("g", (0.05, 0.05, 0.08), (-0.3, 0.1, 0.0))],
+                       target=target_at(0.0, -0.215, 0.05))
+    robot = FossRobot(config, Scene(state))
+    belief = perceive(robot.observe(), config)
+
+    def frees_a(action: Action) -> bool:
+        after = apply_action(state, action, config.actions).state
+        policy = make_policy("darss", config, robot.camera)
+        policy.reach = robot.reach_filter
+        return any(x.object_id == "a" for x in
+                   policy.candidates(perceive(FossRobot(config, Scene(after)).observe(), config)))
+
+    orders = {}
+    for enabling in (0, 1):
+        policy = make_policy(f"darss:enabling={enabling}", config, robot.camera)
+        policy.reach = robot.reach_filter
+        orders[enabling] = policy.rank(belief)
+    ranked = orders[1]
+    assert {a.object_id for a in ranked} == {"f", "g"}
+    score = support_reduction(belief, ranked)
+    assert score.max() == 0.0
+    freeing = [frees_a(a) for a, s in zip(ranked, score, strict=True) if s == 0.0]
+    assert any(freeing) and not all(freeing)
+    first_not = freeing.index(False)
+    assert all(freeing[:first_not]) and not any(freeing[first_not:])
+    assert orders[0][0].object_id == "g"
