@@ -10,12 +10,17 @@ episode's seeded random order (see PolicyBase.ties).
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from staxbt.actions.generate import DAR, FULL, NO_DESTACK, NO_STACK, ActionSet, generate_actions
 from staxbt.actions.planning import PlanningScene, scene_from_belief, scene_from_state
 from staxbt.perception.belief import Belief
+from staxbt.perception.occupancy import occupancy_model
 from staxbt.policies.base import PolicyBase, register
+from staxbt.policies.lookahead import after_move, freed_by
+from staxbt.policies.mctsss import root_node
 from staxbt.policies.scoring import column_support, prefix_sums, rank_by
 from staxbt.render.renderer import target_visibility
 from staxbt.world.action import Action
@@ -39,11 +44,49 @@ class Darss(PolicyBase):
 
     name = "darss"
     kinds: ActionSet = FULL
+    PARAMS: ClassVar[dict] = {
+        "enabling": (int, 0, "1: where no move reduces anything, a move that makes one possible "
+                   "first", (0, 1)),
+    }
 
     def rank(self, belief: Belief) -> list[Action]:
         scene = scene_from_belief(belief)
         actions = self.candidates(belief, self.kinds, scene=scene)
-        return rank_by(actions, support_reduction(belief, actions, scene), self.ties())
+        score = support_reduction(belief, actions, scene)
+        if self.param("enabling") and len(actions) and score.max() <= 1e-9:
+            return _by_enabling(actions, score, self._enabling(belief, scene, actions, score),
+                                self.ties())
+        return rank_by(actions, score, self.ties())
+
+    def _enabling(self, belief: Belief, scene: PlanningScene, actions: list[Action],
+                  score: np.ndarray) -> np.ndarray:
+        """For each action tied at the best score: the most support a move then possible, of
+        an object that cannot be moved now, would reduce on the predicted shelf (0 for the
+        rest). An object the arm cannot reach behind another is the usual case: moving the
+        other one first is what Eq. 2's ties would leave to chance."""
+        out = np.zeros(len(actions))
+        blocked = {o.id for o in scene.objects if o.is_top and o.label is not None} - \
+            {a.object_id for a in actions}
+        if not blocked:
+            return out
+        root = root_node(belief, actions, self.camera, occupancy_model(self.config, self.camera))
+        objects = {o.id: o for o in scene.objects}
+        for i in np.flatnonzero(score >= score.max() - 1e-9):
+            a = actions[i]
+            o = objects[a.object_id]
+            after, freed = freed_by(scene, a, after_move(root, o.label, o, a), self.config,
+                                    self.camera, self.kinds, blocked, self.reach)
+            if freed:
+                out[i] = max(0.0, float(support_reduction(belief, freed, after).max()))
+        return out
+
+
+def _by_enabling(actions: list[Action], score: np.ndarray, enabling: np.ndarray,
+                 rng: np.random.Generator) -> list[Action]:
+    """Best score first, then the most a move makes possible, then the episode's order."""
+    tie = rng.permutation(len(actions))
+    order = np.lexsort((tie, -np.round(enabling, 9), -np.round(score, 9)))
+    return [actions[i] for i in order]
 
 
 @register

@@ -86,7 +86,7 @@ def test_run_refuses_a_tree_that_needs_a_robot(capsys):
     code = trees_main(["run", "trees/stax_ray.xml"])
     err = capsys.readouterr().err
     assert code == 2
-    assert err.startswith("trees/stax_ray.xml:11: <Perceive> is a staxbt node, which needs a "
+    assert err.startswith("trees/stax_ray.xml:14: <Perceive> is a staxbt node, which needs a "
                           "robot")
 
 

@@ -46,10 +46,32 @@ def stack(tmp_path):
     return stack_scene(tmp_path / "stack.json")
 
 
-def test_a_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path, stack):
-    # The stack shelf, not the default 10-object one: over the wire the default shelf's trial
-    # reveals the target in most runs but not all (README, "What is simplified"), and a test
-    # must not depend on the luck of a millimetre.
+def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path):
+    # The default 10-object shelf and the default tree, as a user first runs them. Which moves
+    # DARSS makes varies from run to run (the wire's timing moves the base's last millimetre,
+    # README "What is simplified"); the trial reveals the target whichever it makes.
+    peer = PeerProcess(tmp_path)
+    try:
+        run = peer.run("--record", str(tmp_path / "trial.mcap"))
+        code = run.finish(TRIAL_TIMEOUT)
+        ended, _ = run.wait_for("SUCCESS", 1)
+    finally:
+        last = peer.stop()
+    assert code == 0, run.text
+    _no_traceback(run.text)
+    assert run.lines[-1][0] - ended < 2.0  # the process exits at once after the trial
+    assert "fetch: vacuum off: placing seen" in run.text
+    debug = subprocess.run([sys.executable, "-m", "staxbt.debug", str(tmp_path / "trial.mcap")],
+                           capture_output=True, text=True, timeout=120)
+    assert debug.returncode == 0, debug.stderr
+    assert "robot fetch" in debug.stdout and "verdict: SUCCESS" in debug.stdout
+    assert _valve(last)["holding"] == "nothing"
+    _nothing_dropped(peer.out.text, run.text)
+
+
+def test_a_stack_trial_over_the_wire_lifts_the_top_off_first(tmp_path, stack):
+    # A box on a board in front of the target: one suction move reveals it, so the first
+    # step's kind and what the peer's cup held are certain.
     peer = PeerProcess(tmp_path, "--scene", str(stack))
     try:
         run = peer.run("--record", str(tmp_path / "trial.mcap"))
