@@ -2,6 +2,7 @@
 
     python benchmarks/bench_sim.py                       # 50 trials at 10 objects
     python benchmarks/bench_sim.py --trials 10 --workers 1
+    python benchmarks/bench_sim.py --policy darss:enabling=1   # the default tree's DARSS
 
 Three robots run every scene: ``foss`` (no arm: every action the first-order model accepts is
 executed), ``foss+reach`` (the same, but actions that the Fetch arm cannot reach fail as
@@ -72,10 +73,10 @@ def _make_robot(name: str, config: Config, scene: Scene) -> FossRobot | SimRobot
     return FossRobot(config, scene)
 
 
-def run_trial(args: tuple[str, Config, Scene]) -> Trial:
-    name, config, scene = args
+def run_trial(args: tuple[str, Config, Scene, str]) -> Trial:
+    name, config, scene, spec = args
     camera = Camera.from_config(config.camera)
-    policy = make_policy("darss", config, camera)
+    policy = make_policy(spec, config, camera)
     robot = _make_robot(name, config, scene)
     start = time.perf_counter()
     result: EpisodeResult = run_episode(robot, policy, config, config.horizon(scene.n_objects),
@@ -109,12 +110,12 @@ def _median(values: list[float]) -> str:
     return f"{statistics.median(values):.1f}" if values else "-"
 
 
-def table(trials: list[Trial], n_objects: int, config: Config) -> str:
+def table(trials: list[Trial], n_objects: int, config: Config, policy: str = "darss") -> str:
     """The Markdown table of the figures, one column per robot."""
     by = {name: [t for t in trials if t.robot == name] for name in ROBOTS}
     count = len(by["sim"])
     torsos = ", ".join(f"{h:g}" for h in config.sim.base_torsos)
-    rows = [f"DARSS, {count} shelves of {n_objects} objects, shelf floor "
+    rows = [f"{policy}, {count} shelves of {n_objects} objects, shelf floor "
             f"{config.sim.shelf_elevation:.2f} m above the ground, torso at {torsos} m", "",
             "| | " + " | ".join(ROBOTS) + " |",
             "|---|" + "---|" * len(ROBOTS)]
@@ -176,12 +177,16 @@ def main(argv: list[str] | None = None) -> None:
                         help="shelf floor height above the ground (m)")
     parser.add_argument("--torsos", type=_heights, default=DEFAULT.sim.base_torsos,
                         help="comma-separated torso heights the arm may act at (m)")
+    parser.add_argument("--policy", default="darss",
+                        help="the policy every robot runs (default darss; the default tree's "
+                        "is darss:enabling=1)")
     args = parser.parse_args(argv)
     config = DEFAULT.with_overrides(sim={"shelf_elevation": args.elevation,
                                          "base_torsos": args.torsos})
     scenes = generate_scenes(args.objects, args.trials, args.seed, config,
                              visibility_for(config))
-    jobs = [(name, config, scene) for scene in scenes for name in ROBOTS]
+    make_policy(args.policy, config, Camera.from_config(config.camera))  # a bad spec fails here
+    jobs = [(name, config, scene, args.policy) for scene in scenes for name in ROBOTS]
     start = time.perf_counter()
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     if args.workers > 1:
@@ -190,7 +195,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         _init_worker(cores[:1])
         trials = [run_trial(job) for job in jobs]
-    print(table(trials, args.objects, config))
+    print(table(trials, args.objects, config, args.policy))
     print(f"\n({time.perf_counter() - start:.0f} s with {args.workers} worker(s))")
 
 
