@@ -32,7 +32,8 @@ From the belief (never hidden truth): :func:`believed_obstacles` are the other o
 prisms, which the planner keeps every link but the tool off; :func:`estimate` is the belief's
 object as the planner's; :class:`ReachFilter` drops, before a policy ranks them, the actions
 whose hand (wrist, palm, tool: placed by the path alone) would meet the shelf or a believed
-object — what the arm cannot make whatever its joints.
+object — what the arm cannot make whatever its joints — on the belief, or on the shelf a
+policy predicts after a move (its planning scene).
 
 Units: metres, seconds, radians; positions in the shelf frame.
 """
@@ -146,10 +147,10 @@ def estimate(belief: Belief, object_id: str) -> ShelfObject | None:
     if not belief.has(object_id):
         return None
     o = belief.object(object_id)
-    return _planners(object_id, o.outer, o.top, o.shape == "cylinder")
+    return _planners_object(object_id, o.outer, o.top, o.shape == "cylinder")
 
 
-def _planners(object_id: str, p: Prism, top: float, cylinder: bool) -> ShelfObject:
+def _planners_object(object_id: str, p: Prism, top: float, cylinder: bool) -> ShelfObject:
     size = (p.x1 - p.x0, p.y1 - p.y0, max(top, p.z0 + 1e-3) - p.z0)
     centre = ((p.x0 + p.x1) / 2, (p.y0 + p.y1) / 2, p.z0)
     if cylinder:
@@ -183,11 +184,12 @@ class ReachFilter:
         if isinstance(source, Belief):
             boxes = _boxes(source)
             return [a for a in actions if self.why_not(source, a, boxes) is None]
-        objects = {o.id: o for o in source.objects}
+        # A planning object's inner prism rises to the estimate's top, as the belief's does.
+        moved = {o.id: _planners_object(o.id, o.outer, o.inner.z1, o.outer.circle)
+                 for o in source.objects}
         boxes = {o.id: ShelfBox.of_prism(o.id, o.outer) for o in source.objects}
-        return [a for a in actions if a.object_id in objects and self._why_not(
-            _planners(a.object_id, objects[a.object_id].outer, objects[a.object_id].inner.z1,
-                      objects[a.object_id].outer.circle), a, boxes) is None]
+        return [a for a in actions
+                if a.object_id in moved and self._why_not(moved[a.object_id], a, boxes) is None]
 
     def why_not(self, belief: Belief, action: Action,
                 boxes: dict[str, ShelfBox] | None = None) -> str | None:

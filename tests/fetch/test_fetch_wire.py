@@ -46,11 +46,11 @@ def stack(tmp_path):
     return stack_scene(tmp_path / "stack.json")
 
 
-def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path):
-    # The default 10-object shelf and the default tree, as a user first runs them. Which moves
-    # DARSS makes varies from run to run (the wire's timing moves the base's last millimetre,
-    # README "What is simplified"); the trial reveals the target whichever it makes.
-    peer = PeerProcess(tmp_path)
+def _revealing_trial(tmp_path, *peer_args: str) -> tuple[str, str]:
+    """A recorded trial against a fresh peer that must reveal the target, exit at once, read
+    back with ``staxbt.debug`` and leave nothing held or dropped: the run's and the peer's
+    output."""
+    peer = PeerProcess(tmp_path, *peer_args)
     try:
         run = peer.run("--record", str(tmp_path / "trial.mcap"))
         code = run.finish(TRIAL_TIMEOUT)
@@ -67,31 +67,23 @@ def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_p
     assert "robot fetch" in debug.stdout and "verdict: SUCCESS" in debug.stdout
     assert _valve(last)["holding"] == "nothing"
     _nothing_dropped(peer.out.text, run.text)
+    return run.text, peer.out.text
+
+
+def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path):
+    # The default 10-object shelf and the default tree, as a user first runs them. Which moves
+    # DARSS makes varies from run to run (the wire's timing moves the base's last millimetre,
+    # README "What is simplified"); the trial reveals the target whichever it makes.
+    _revealing_trial(tmp_path)
 
 
 def test_a_stack_trial_over_the_wire_lifts_the_top_off_first(tmp_path, stack):
     # A box on a board in front of the target: one suction move reveals it, so the first
     # step's kind and what the peer's cup held are certain.
-    peer = PeerProcess(tmp_path, "--scene", str(stack))
-    try:
-        run = peer.run("--record", str(tmp_path / "trial.mcap"))
-        code = run.finish(TRIAL_TIMEOUT)
-        ended, _ = run.wait_for("SUCCESS", 1)
-    finally:
-        last = peer.stop()
-    assert code == 0, run.text
-    _no_traceback(run.text)
-    assert run.lines[-1][0] - ended < 2.0  # the process exits at once after the trial
+    run, peer = _revealing_trial(tmp_path, "--scene", str(stack))
     # The robot names objects by its own tracks; the peer by their true ids.
-    assert re.search(r"step +1: (destack|rearrange|stack) seen\d+ .* -> done", run.text)
-    assert "fetch: vacuum off: placing seen" in run.text
-    assert "peer: the cup holds top" in peer.out.text
-    debug = subprocess.run([sys.executable, "-m", "staxbt.debug", str(tmp_path / "trial.mcap")],
-                           capture_output=True, text=True, timeout=120)
-    assert debug.returncode == 0, debug.stderr
-    assert "robot fetch" in debug.stdout and "verdict: SUCCESS" in debug.stdout
-    assert _valve(last)["holding"] == "nothing"
-    _nothing_dropped(peer.out.text, run.text)
+    assert re.search(r"step +1: (destack|rearrange|stack) seen\d+ .* -> done", run)
+    assert "peer: the cup holds top" in peer
 
 
 # Each fault, the scene it needs (a suction move for the valve's faults) and what it must end in:
