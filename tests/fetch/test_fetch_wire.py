@@ -15,6 +15,9 @@ from staxbt.bt.recorder import read_recording
 from fetch_wire import PeerProcess, interrupted_recording, stack_scene
 
 TRIAL_TIMEOUT = 180
+# The default shelf's trial: 5-11 steps, 24-65 s over the wire here, 164 s with two benchmark
+# workers on the same 2 cores; its horizon of 20 steps would take about twice the longest.
+DEFAULT_TRIAL_TIMEOUT = 480
 
 
 def _outcomes(path) -> list[dict]:
@@ -46,14 +49,15 @@ def stack(tmp_path):
     return stack_scene(tmp_path / "stack.json")
 
 
-def _revealing_trial(tmp_path, *peer_args: str) -> tuple[str, str]:
+def _revealing_trial(tmp_path, *peer_args: str,
+                     timeout: float = TRIAL_TIMEOUT) -> tuple[str, str]:
     """A recorded trial against a fresh peer that must reveal the target, exit at once, read
     back with ``staxbt.debug`` and leave nothing held or dropped: the run's and the peer's
     output."""
     peer = PeerProcess(tmp_path, *peer_args)
     try:
         run = peer.run("--record", str(tmp_path / "trial.mcap"))
-        code = run.finish(TRIAL_TIMEOUT)
+        code = run.finish(timeout)
         ended, _ = run.wait_for("SUCCESS", 1)
     finally:
         last = peer.stop()
@@ -74,7 +78,7 @@ def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_p
     # The default 10-object shelf and the default tree, as a user first runs them. Which moves
     # DARSS makes varies from run to run (the wire's timing moves the base's last millimetre,
     # README "What is simplified"); the trial reveals the target whichever it makes.
-    _revealing_trial(tmp_path)
+    _revealing_trial(tmp_path, timeout=DEFAULT_TRIAL_TIMEOUT)
 
 
 def test_a_stack_trial_over_the_wire_lifts_the_top_off_first(tmp_path, stack):
