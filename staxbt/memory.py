@@ -3,9 +3,9 @@
 Perception allocates and frees hundreds of image-sized arrays per frame (one 320x240 plane of
 float64 is 600 KiB). By default glibc's malloc serves blocks that large with a fresh ``mmap``
 each and hands freed heap back to the kernel at 128 KiB, so every such array faults its pages
-in anew; on a 2-core VM that was 7 ms of a level frame's 49 ms and 10 ms of a head frame's 67
-(README, "Perception's time"). Keeping freed blocks for reuse removes that. It costs only
-memory the process already used at its peak, and changes no result.
+in anew: on this project's 2-core VM about 5 ms of a level frame's 45 and 9 ms of a head
+frame's 65 (``benchmarks/bench_allocator.py``). Keeping freed blocks for reuse removes that. It
+costs only memory the process already used at its peak, and changes no result.
 """
 
 from __future__ import annotations
