@@ -617,9 +617,10 @@ def _support_of(label: int, fits: dict[int, _Fit], cam: Camera, config: Config) 
             continue  # sticks out beyond it in x
         if fit.front > f.outer.y1 + tol or fit.inner.y0 < f.outer.y0 - tol:
             continue  # reaches in front of it or behind it
-        # The top's measured pixels may sit lower than its restored ones (a hole the segment
-        # was given above its face, drawn at its front's depth, reads as a higher top).
-        low_top = min(f.inner.z1, f.top)
+        # The candidate's measured top (its inner prism's, never above its restored one) may
+        # sit lower: a hole its segment was given above its face, drawn at its front's depth,
+        # reads as a higher top.
+        low_top = f.inner.z1
         if f.top < cam.position[2] - tol and low_top - eps <= fit.z_low <= f.top + fit.pixel + eps:
             if _inside(f.inner, fit.contact, tol):  # the contact lies on the candidate's top
                 resting.append((abs(fit.z_low - f.top), other))

@@ -28,6 +28,10 @@ class PolicyError(ValueError):
     """A policy name or parameter is unusable."""
 
 
+# What the arm can make of candidates, on the belief or on a predicted planning scene.
+Reach = Callable[[Belief | PlanningScene, list[Action]], list[Action]]
+
+
 @dataclass
 class PolicyBase:
     """Defaults shared by the policies: no episode state, no preprocessing."""
@@ -38,7 +42,7 @@ class PolicyBase:
     # What the robot's arm can make, from the belief or from a predicted planning scene (a
     # robot's ReachFilter; None: any action): the candidates pass it before they are ranked.
     # Whoever pairs the policy with a robot sets it (the trial's context, the episode loop).
-    reach: Callable[[Belief | PlanningScene, list[Action]], list[Action]] | None = None
+    reach: Reach | None = None
     name: ClassVar[str] = ""
     # name -> (type, default, doc[, (min, max)])
     PARAMS: ClassVar[dict[str, tuple]] = {}

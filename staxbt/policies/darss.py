@@ -19,7 +19,7 @@ from staxbt.actions.planning import PlanningScene, scene_from_belief, scene_from
 from staxbt.perception.belief import Belief
 from staxbt.perception.occupancy import occupancy_model
 from staxbt.policies.base import PolicyBase, register
-from staxbt.policies.lookahead import after_move, freed_by
+from staxbt.policies.lookahead import after_move, blocked_objects, freed_by
 from staxbt.policies.mctsss import root_node
 from staxbt.policies.scoring import column_support, prefix_sums, rank_by
 from staxbt.render.renderer import target_visibility
@@ -65,8 +65,7 @@ class Darss(PolicyBase):
         rest). An object the arm cannot reach behind another is the usual case: moving the
         other one first is what Eq. 2's ties would leave to chance."""
         out = np.zeros(len(actions))
-        blocked = {o.id for o in scene.objects if o.is_top and o.label is not None} - \
-            {a.object_id for a in actions}
+        blocked = blocked_objects(scene, actions)
         if not blocked:
             return out
         root = root_node(belief, actions, self.camera, occupancy_model(self.config, self.camera))

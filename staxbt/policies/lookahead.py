@@ -8,7 +8,6 @@ DARSS breaks a tie where no move reduces anything by what each move would free.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -17,14 +16,11 @@ from staxbt.actions.generate import ActionSet, generate_actions
 from staxbt.actions.planning import PlanningObject, PlanningScene
 from staxbt.actions.prediction import View
 from staxbt.config import Config
-from staxbt.perception.belief import Belief
+from staxbt.policies.base import Reach
 from staxbt.policies.mctsss import Node, label_columns, predicted_images
 from staxbt.render.camera import Camera
 from staxbt.world.action import Action
 from staxbt.world.objects import FLOOR
-
-# What the arm can make of candidates, on the belief or on a predicted planning scene.
-Reach = Callable[[Belief | PlanningScene, list[Action]], list[Action]]
 
 
 def after_move(node: Node, label: int, before: PlanningObject,
@@ -63,6 +59,12 @@ def moved_scene(scene: PlanningScene, action: Action, node: Node) -> PlanningSce
         objects.append(replace(p, columns=None if p.label is None
                                else label_columns(node.segmentation, p.label)))
     return replace(scene, objects=tuple(objects), view=View(node.depth, node.segmentation))
+
+
+def blocked_objects(scene: PlanningScene, actions: list[Action]) -> set[str]:
+    """The seen objects nothing rests on that have no candidate among ``actions``."""
+    return {o.id for o in scene.objects if o.is_top and o.label is not None} - \
+        {a.object_id for a in actions}
 
 
 def freed_by(scene: PlanningScene, action: Action, node: Node, config: Config, camera: Camera,

@@ -38,7 +38,7 @@ from staxbt.perception.belief import Belief
 from staxbt.perception.occupancy import occupancy_model
 from staxbt.policies.base import PolicyBase, register
 from staxbt.policies.darss import support_reduction
-from staxbt.policies.lookahead import after_move, freed_by
+from staxbt.policies.lookahead import after_move, blocked_objects, freed_by
 from staxbt.policies.mctsss import Node, root_node
 from staxbt.policies.scoring import column_support, prefix_sums
 from staxbt.render.raycast import cast_prism
@@ -190,8 +190,7 @@ class Reveal(PolicyBase):
         """For the best action of each of the ``_ENABLING`` best objects (by ``order``): its
         index, its predicted frame, and the objects that cannot be moved now and can after
         it (as they stand in that frame)."""
-        blocked = {o.id for o in scene.objects if o.is_top and o.label is not None} - \
-            {a.object_id for a in actions}
+        blocked = blocked_objects(scene, actions)
         if not blocked:
             return []
         firsts: dict[str, int] = {}
