@@ -218,6 +218,10 @@ class PerceptionConfig:
     occlusion_margin: float = 1e-3  # a neighbour this much nearer occludes
     size_margin: float = 1e-3  # grown onto a fitted cylinder's radius for the outer bound
     min_valid_depth: float = 0.3  # a frame with fewer pixels returning depth is not usable
+    # A push done as asked at least this long whose object's seen edges then moved less than
+    # half as far did nothing (it met something): it counts as blocked (Belief.blocked).
+    # Shorter ones are within what an estimate's edge moves by between two frames.
+    judged_push: float = 0.015
     # On a sensor model's frames (restored depth): how far a restored surface may lie from the
     # truth (twice the 95th percentile of the front-depth error under carmine), grown onto the
     # outer bounds, and the extra depth a neighbour must be nearer by to hide an edge.
@@ -615,6 +619,7 @@ def validate(config: Config, source: str = "config") -> None:
     for name in ("tool_clearance", "tool_width", "pull_out_margin", "push_max_height",
                  "revisit_tolerance"):
         positive("actions", name)
+    positive("perception", "judged_push")
     if config.policy.mcts_depth < 1 or config.policy.mcts_rollouts < 1:
         fail("[policy] mcts_depth/mcts_rollouts", "must be at least 1")
     if not 0 <= config.policy.mcts_gamma <= 1:

@@ -145,6 +145,7 @@ def run_episode(robot: Robot, policy: PolicyBase, config: Config, horizon: int,
         try:
             belief = perceive(robot.observe(), config, belief, felt=outcome.felt,
                               blocked=action if outcome.not_again else None,
+                              lost=action if outcome.lost_grasp else None,
                               done=outcome.known_move(action))
             if heard is not None:
                 heard("belief", belief)

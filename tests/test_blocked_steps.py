@@ -153,3 +153,62 @@ def test_after_a_blocked_push_no_push_of_that_object_that_way_from_there_comes_b
     assert push not in again and not same_way
     assert [a for a in actions if a.object_id != push.object_id or a.kind != "push"
             or (a.dx > 0) != (push.dx > 0)] == again
+
+
+def _pushes_seen_whole(scene: Scene, belief) -> list[Action]:
+    """The belief's pushes of objects whose both x edges were seen, longer than a judged one."""
+    actions = generate_actions(scene_from_belief(belief), DEFAULT, CAMERA)
+    whole = {o.id for o in belief.objects if all(o.x_known)}
+    return [a for a in actions if a.kind == "push" and a.object_id in whole
+            and abs(a.dx) >= DEFAULT.perception.judged_push]
+
+
+def test_a_push_done_whose_object_is_seen_not_to_move_counts_as_blocked():
+    # A robot that cannot feel a push stop (the Fetch's arm follows its trajectory) reports it
+    # done; the next frame shows the object where it was, so the push is not proposed again
+    # and the chain of exactly known moves starts again.
+    checked = 0
+    for scene in generated(10, 4, 4):
+        frame = observe(scene.state)
+        belief = perceive(frame, DEFAULT)
+        for push in _pushes_seen_whole(scene, belief)[:3]:
+            after = perceive(frame, DEFAULT, belief, done=push)  # nothing moved
+            assert after.blocked == (push,) and after.moves == ()
+            again = generate_actions(scene_from_belief(after), DEFAULT, CAMERA)
+            assert not [a for a in again if a.kind == "push" and a.object_id == push.object_id
+                        and (a.dx > 0) == (push.dx > 0)]
+            checked += 1
+    assert checked >= 6
+
+
+def test_a_push_done_that_moved_its_object_is_a_known_move_not_a_blocked_one():
+    checked = 0
+    for scene in generated(10, 4, 4):
+        belief = perceive(observe(scene.state), DEFAULT)
+        for push in _pushes_seen_whole(scene, belief)[:3]:
+            moved = apply_action(scene.state, push, DEFAULT.actions)
+            assert moved.status == "done", moved.reason
+            after = perceive(observe(moved.state), DEFAULT, belief, done=push)
+            assert after.blocked == () and after.moves == (push,)
+            checked += 1
+    assert checked >= 6
+
+
+def test_after_a_lost_grasp_no_move_of_that_object_grasped_there_comes_back():
+    # The cup could not seal where the estimate put the top face: a move of the object grasped
+    # there fails again wherever it goes; other grasps of it, its pushes and other objects stay.
+    scene = generated(10, 1, 4)[0]
+    frame = observe(scene.state)
+    belief = perceive(frame, DEFAULT)
+    actions = generate_actions(scene_from_belief(belief), DEFAULT, CAMERA)
+    lost = next(a for a in actions if a.is_suction)
+    after = perceive(frame, DEFAULT, belief, lost=lost)
+    again = generate_actions(scene_from_belief(after), DEFAULT, CAMERA)
+
+    def there(a: Action) -> bool:
+        return a.is_suction and a.object_id == lost.object_id and \
+            abs(a.q[0] - lost.q[0]) < 0.01 and abs(a.q[1] - lost.q[1]) < 0.01
+
+    assert sum(there(a) for a in actions) >= 2  # more destinations than the one lost
+    assert not any(there(a) for a in again) and after.lost == (lost,)
+    assert [a for a in actions if not there(a)] == again

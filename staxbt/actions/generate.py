@@ -368,6 +368,12 @@ def _same_move(a: Action, b: Action) -> bool:
         abs(a.q[1] + a.dy - b.q[1] - b.dy) < _SAME_SPOT
 
 
+def _same_grasp(a: Action, b: Action) -> bool:
+    """``a`` grasps ``b``'s object where ``b``'s cup lost it, wherever it takes it."""
+    return a.is_suction and a.object_id == b.object_id and \
+        abs(a.q[0] - b.q[0]) < _SAME_SPOT and abs(a.q[1] - b.q[1]) < _SAME_SPOT
+
+
 def _revisits(action: Action, moves: tuple[Action, ...], tolerance: float) -> bool:
     """Whether ``action`` puts the shelf back as it was after one of ``moves`` (the steps done
     as asked since the last that was not), or leaves it as it is: every object's displacement
@@ -400,6 +406,8 @@ def generate_actions(scene: PlanningScene, config: Config, camera: Camera,
             actions += gen.suction(o, kinds)
     if scene.blocked:
         actions = [a for a in actions if not any(_same_move(a, b) for b in scene.blocked)]
+    if scene.lost:
+        actions = [a for a in actions if not any(_same_grasp(a, b) for b in scene.lost)]
     if config.actions.prune_revisits:
         tolerance = config.actions.revisit_tolerance
         actions = [a for a in actions if not _revisits(a, scene.moves, tolerance)]

@@ -57,6 +57,7 @@ class PlanningScene:
     view: View | None = None  # the observation masks are predicted against
     redrawn: bool = False  # from a frame perception drew itself (Belief.redrawn)
     blocked: tuple[Action, ...] = ()  # moves that met something (Belief.blocked)
+    lost: tuple[Action, ...] = ()  # suction moves that lost their object (Belief.lost)
     moves: tuple[Action, ...] = ()  # the steps done as asked since the last that was not
 
 
@@ -92,7 +93,7 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
     names = (["(target)"] if bound else []) + [f"(felt {k + 1})" for k in range(len(belief.felt))]
     return PlanningScene(tuple(out), tuple(known), tuple(names),
                          view=view, redrawn=belief.redrawn,
-                         blocked=belief.blocked, moves=belief.moves)
+                         blocked=belief.blocked, lost=belief.lost, moves=belief.moves)
 
 
 def _standing(belief: Belief, o: ObservedObject, view: View) -> tuple[int, int] | None:

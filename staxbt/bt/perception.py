@@ -47,11 +47,13 @@ class Perceive(PortBehaviour):
         outcome = self.get_optional("outcome")
         action = self.get_optional("action")
         blocked = action if getattr(outcome, "not_again", False) else None
+        lost = action if getattr(outcome, "lost_grasp", False) else None
         known = getattr(outcome, "known_move", None)
         done = known(action) if known is not None and action is not None else None
         try:
             belief = perceive(self.context.robot.observe(), self.context.config, previous,
-                              felt=getattr(outcome, "felt", None), blocked=blocked, done=done)
+                              felt=getattr(outcome, "felt", None), blocked=blocked, done=done,
+                              lost=lost)
         except NoUsableDepthError as exc:  # the tree decides what to do about a blind frame
             self.set_output("error", str(exc))
             self.feedback_message = str(exc)

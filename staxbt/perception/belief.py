@@ -56,7 +56,8 @@ class Belief:
     tracks: Tracks | None = None  # the objects' identities (RGB-D segmentation)
     target_bound: Prism | None = None  # where the seen target lies (OccupancyModel.bound)
     felt: tuple[Prism, ...] = ()  # where the tool met something no estimate explains
-    blocked: tuple[Action, ...] = ()  # moves that met something or lost their object: not again
+    blocked: tuple[Action, ...] = ()  # moves that met something, or pushes seen to do nothing
+    lost: tuple[Action, ...] = ()  # suction moves whose object came off the cup: that grasp
     # The moves of the steps since the last one not done as asked (stopped, a physical outcome),
     # oldest first, a blocked one as a move of nothing: the shelf as it was after any of them
     # is known exactly.
@@ -96,13 +97,15 @@ class Belief:
 
 def perceive(observation: Observation, config: Config, previous: Belief | None = None,
              felt: Prism | None = None, blocked: Action | None = None,
-             done: Action | None = None) -> Belief:
+             done: Action | None = None, lost: Action | None = None) -> Belief:
     """The belief after ``observation``; ``previous`` carries the occupancy history, the
     objects' identities and what the tool felt; ``felt`` is where the last step's tool met
-    something, ``blocked`` the move that met it or lost its object off the cup (not proposed
-    again: where the estimates are wrong, it would end the same way again), ``done`` the last
-    step's move as far as it is known exactly (``Outcome.known_move``; None after a step that
-    was not: the chain of :attr:`Belief.moves` starts again)."""
+    something, ``blocked`` the move that met it (not proposed again: where the estimates are
+    wrong, it would end the same way again), ``lost`` the suction move whose object came off
+    the cup (no move of it grasped there is proposed again), ``done`` the last step's move as
+    far as it is known exactly (``Outcome.known_move``; None after a step that was not: the
+    chain of :attr:`Belief.moves` starts again). A push done as asked whose object is seen
+    not to have moved counts as blocked (:func:`_unmoved`)."""
     frame, config, rectified, backs = _in_view(observation, config)
     restored = restore(frame, config) if needs_restoring(frame, config) else None
     frame = restored.observation if restored else frame
@@ -119,6 +122,8 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                                                                             frame.segmentation))
         objects = tuple(replace(o, id=names[o.label]) for o in objects)
         frame = replace(frame, labels=names)
+    if done is not None and previous is not None and _unmoved(previous, objects, done, config):
+        blocked, done = done, None
     model = occupancy_model(config, frame.camera)
     depth = occupancy_depth(frame, mask, rectified)
     occupancy = model.compute(depth, [o.inner for o in objects], mask)
@@ -141,6 +146,7 @@ def perceive(observation: Observation, config: Config, previous: Belief | None =
                   tracks=tracks, target_bound=bound, felt=touched,
                   blocked=_once((*(previous.blocked if previous else ()),
                                  *([blocked] if blocked else []))),
+                  lost=_once((*(previous.lost if previous else ()), *([lost] if lost else []))),
                   moves=(*(previous.moves if previous else ()), done) if done else ())
 
 
@@ -174,6 +180,25 @@ def _carried(belief: Belief, object_id: str) -> set[str]:
     while more := {o.id for o in belief.objects if ids.get(o.support) in out} - out:
         out |= more
     return out
+
+
+def _unmoved(previous: Belief, objects: tuple[ObservedObject, ...], done: Action,
+             config: Config) -> bool:
+    """``done`` is a push whose object's seen edges moved less than half as far as asked:
+    what the tool pushed stood against something (an estimate's gap that is not there). A
+    robot that cannot feel a push stop reports it done; proposed again, it would do nothing
+    again."""
+    if done.kind != "push" or not previous.has(done.object_id):
+        return False
+    after = next((o for o in objects if o.id == done.object_id), None)
+    if after is None:
+        return False
+    before = previous.object(done.object_id)
+    shifts = [getattr(after.inner, edge) - getattr(before.inner, edge)
+              for k, edge in enumerate(("x0", "x1")) if before.x_known[k] and after.x_known[k]]
+    if not shifts or abs(done.dx) < config.perception.judged_push:
+        return False
+    return float(np.mean(shifts)) * np.sign(done.dx) < abs(done.dx) / 2
 
 
 def _once(actions: tuple[Action, ...]) -> tuple[Action, ...]:

@@ -103,9 +103,14 @@ class Outcome:
     @property
     def not_again(self) -> bool:
         """The same move would end the same way where the estimates are what they are: it met
-        something before its object moved, or its object came off the cup (a grasp the cup
-        could not make or hold); perception keeps it out of the next proposals."""
-        return self.status in ("blocked", "suction_lost")
+        something before its object moved; perception keeps it out of the next proposals."""
+        return self.status == "blocked"
+
+    @property
+    def lost_grasp(self) -> bool:
+        """Its object came off the cup (a grasp the cup could not make or hold): a move of it
+        grasped at the same spot would lose it again, wherever it went."""
+        return self.status == "suction_lost"
 
 
 @dataclass(frozen=True)

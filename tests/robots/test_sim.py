@@ -444,21 +444,22 @@ def test_on_generated_shelves_physics_does_what_the_guarded_model_predicts() -> 
     assert executed >= 8 and tool_stops >= 1
 
 
-def test_a_move_whose_object_came_off_the_cup_is_not_proposed_again() -> None:
-    # Too heavy for the cup: every suction move loses its object near where it stood, and
-    # the same move would lose it again; like a blocked move, perception keeps it out.
+def test_an_object_that_came_off_the_cup_is_not_grasped_there_again() -> None:
+    # Too heavy for the cup: a suction move of the base loses it near where it stood, and any
+    # move of it grasped at the same spot would lose it again, wherever it took it; like a
+    # blocked move, perception keeps those out (the generator's order would try the base's
+    # next destination at once).
     heavy = CONFIG.with_overrides(objects={"density": 20000.0})
     robot = SimRobot(heavy, Scene(SHELF))
     result = run_episode(robot, _SuctionFirst(heavy, robot.camera), heavy, horizon=3)
     lost = [k for k, r in enumerate(result.records) if r.outcome.status == "suction_lost"]
-    assert len(lost) >= 2, [r.outcome for r in result.records]
+    assert lost and len(result.records) == 3, [r.outcome for r in result.records]
     for k in lost:
         a = result.records[k].action
         for later in result.records[k + 1:]:
             b = later.action
-            assert not ((a.kind, a.object_id, a.support) == (b.kind, b.object_id, b.support)
-                        and abs(a.q[0] + a.dx - b.q[0] - b.dx) < 0.01
-                        and abs(a.q[1] + a.dy - b.q[1] - b.dy) < 0.01), (a, b)
+            assert not (b.is_suction and b.object_id == a.object_id
+                        and abs(a.q[0] - b.q[0]) < 0.01 and abs(a.q[1] - b.q[1]) < 0.01), (a, b)
 
 
 class _SuctionFirst(PolicyBase):
