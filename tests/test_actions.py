@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import random
 from collections import Counter
+from dataclasses import replace
 
 import pytest
 
@@ -142,3 +143,22 @@ def test_actions_carry_their_parameters():
             assert a.place_z > 0 and a.q[2] == pytest.approx(belief.object(a.object_id).top)
         else:
             assert a.dx != 0 and a.dy == 0 and a.dz == 0
+
+
+def test_a_top_seen_only_along_its_front_edge_is_grasped_behind_that_edge():
+    # The head camera can see a top face as a strip along its front (the rest hidden or
+    # unfitted): the strip's middle lies on the edge, where a cup finds no seal. The cup goes
+    # half the shallowest object's depth behind the seen front instead, which is on the face of
+    # any object the shelf can hold; an object seen whole keeps the middle of its face.
+    state = make_state([box("deep", (0.12, 0.15, 0.10), (0.0, 0.0, 0.0))],
+                       target=target_at(0.3, -0.2))
+    scene = scene_from_state(state)
+    true = scene.objects[0]
+    strip = replace(true, inner=replace(true.inner, y0=true.inner.y1 - 0.004),
+                    outer=replace(true.outer, y0=-DEFAULT.shelf.depth / 2))
+    inset = min(DEFAULT.objects.cuboid_depth[0], 2 * DEFAULT.objects.cylinder_radius[0]) / 2
+    for seen, y in ((true, 0.0), (strip, true.inner.y1 - inset)):
+        suction = [a for a in generate_actions(replace(scene, objects=(seen,)), DEFAULT, CAMERA)
+                   if a.is_suction]
+        assert suction and {round(a.q[1], 6) for a in suction} == {round(y, 6)}
+        assert all(true.outer.y0 < a.q[1] < true.outer.y1 for a in suction)

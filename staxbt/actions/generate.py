@@ -237,10 +237,16 @@ class _Generator:
             return None
         return height
 
-    @staticmethod
-    def _cup(o: PlanningObject) -> tuple[float, float]:
-        """Where the cup meets the top face: a point certainly on it."""
-        return o.inner.centre
+    def _cup(self, o: PlanningObject) -> tuple[float, float]:
+        """Where the cup meets the top face: the middle of its certain part, but no nearer
+        its seen front than half the shallowest object the shelf holds (a top seen as a strip
+        along its front edge, its depth unknown, is mostly behind that strip; its middle lies
+        on the edge, where a cup finds no seal), and never behind the outer bound's middle."""
+        x, y = o.inner.centre
+        sizes = self.config.objects
+        inset = min(sizes.cuboid_depth[0], 2 * sizes.cylinder_radius[0]) / 2
+        front = o.inner.y1
+        return x, max(min(y, front - inset), (front + o.outer.y0) / 2)
 
     def suction(self, o: PlanningObject, kinds: ActionSet) -> list[Action]:
         others = self.others(o.id)
@@ -369,9 +375,10 @@ def _same_move(a: Action, b: Action) -> bool:
 
 
 def _same_grasp(a: Action, b: Action) -> bool:
-    """``a`` grasps ``b``'s object where ``b``'s cup lost it, wherever it takes it."""
+    """``a`` grasps ``b``'s object where ``b``'s cup lost it (the same point of its top face,
+    at the same height), wherever it takes it."""
     return a.is_suction and a.object_id == b.object_id and \
-        abs(a.q[0] - b.q[0]) < _SAME_SPOT and abs(a.q[1] - b.q[1]) < _SAME_SPOT
+        all(abs(p - q) < _SAME_SPOT for p, q in zip(a.q, b.q, strict=True))
 
 
 def _revisits(action: Action, moves: tuple[Action, ...], tolerance: float) -> bool:
