@@ -73,6 +73,7 @@ def test_partial_toml_keeps_defaults(tmp_path):
     ("[sim]\nbase_torsos = [0.2, 0.2]\n", "[sim] base_torsos"),
     ("[sim]\nobject_friction = [0.2, 0.5]\n", "[sim] object_friction"),
     ("[sim]\nsuction_force = 0\n", "[sim] suction_force"),
+    ("[perception]\njudged_push = 0\n", "[perception] judged_push"),
     ("[motion]\nfoss_reach = 'yes'\n", "[motion] foss_reach"),
     ("[motion]\nik_step = 0\n", "[motion] ik_step"),
     ("[motion]\npush_gap = -0.001\n", "[motion] push_gap"),
