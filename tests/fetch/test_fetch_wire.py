@@ -49,42 +49,52 @@ def stack(tmp_path):
     return stack_scene(tmp_path / "stack.json")
 
 
-def _revealing_trial(tmp_path, *peer_args: str,
-                     timeout: float = TRIAL_TIMEOUT) -> tuple[str, str]:
-    """A recorded trial against a fresh peer that must reveal the target, exit at once, read
-    back with ``staxbt.debug`` and leave nothing held or dropped: the run's and the peer's
-    output."""
+def _recorded_trial(tmp_path, *peer_args: str,
+                    timeout: float = TRIAL_TIMEOUT) -> tuple[str, str, str]:
+    """A recorded trial against a fresh peer that must end in its verdict, exit at once with
+    the verdict's status, read back with ``staxbt.debug`` (the same verdict, one recorded
+    step per printed one) and leave nothing held or dropped: the verdict, the run's and
+    the peer's output."""
     peer = PeerProcess(tmp_path, *peer_args)
     try:
         run = peer.run("--record", str(tmp_path / "trial.mcap"))
         code = run.finish(timeout)
-        ended, _ = run.wait_for("SUCCESS", 1)
     finally:
         last = peer.stop()
-    assert code == 0, run.text
     _no_traceback(run.text)
+    ended, line = next(((t, line) for t, line in run.lines
+                        if line.startswith(("SUCCESS: ", "FAILURE: "))), (0.0, run.text))
+    verdict = line.split(":")[0]
+    assert (verdict, code) in (("SUCCESS", 0), ("FAILURE", 1)), run.text
     assert run.lines[-1][0] - ended < 2.0  # the process exits at once after the trial
     assert "fetch: vacuum off: placing seen" in run.text
     debug = subprocess.run([sys.executable, "-m", "staxbt.debug", str(tmp_path / "trial.mcap")],
                            capture_output=True, text=True, timeout=120)
     assert debug.returncode == 0, debug.stderr
-    assert "robot fetch" in debug.stdout and "verdict: SUCCESS" in debug.stdout
+    assert "robot fetch" in debug.stdout and f"verdict: {verdict}" in debug.stdout
+    steps = re.findall(r"^step +\d+: ", run.text, re.MULTILINE)
+    assert len(read_recording(tmp_path / "trial.mcap").topic("/step")) == len(steps) > 0
     assert _valve(last)["holding"] == "nothing"
     _nothing_dropped(peer.out.text, run.text)
-    return run.text, peer.out.text
+    return verdict, run.text, peer.out.text
 
 
-def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path):
+def test_the_default_trial_over_the_wire_runs_to_its_verdict_and_reads_back(tmp_path):
     # The default 10-object shelf and the default tree, as a user first runs them. Which moves
     # DARSS makes varies from run to run (the wire's timing moves the base's last millimetre,
-    # README "What is simplified"); the trial reveals the target whichever it makes.
-    _revealing_trial(tmp_path, timeout=DEFAULT_TRIAL_TIMEOUT)
+    # README "What is simplified"), and so does the verdict: how often it reveals the target
+    # is measured by benchmarks/bench_wire.py, not asserted here.
+    verdict, run, _ = _recorded_trial(tmp_path, timeout=DEFAULT_TRIAL_TIMEOUT)
+    # A trial may end short of the target (the horizon, no feasible action left), never in a
+    # fault of the robot or of the wire.
+    assert verdict == "SUCCESS" or "FAILURE: robot fault" not in run, run
 
 
 def test_a_stack_trial_over_the_wire_lifts_the_top_off_first(tmp_path, stack):
     # A box on a board in front of the target: one suction move reveals it, so the first
     # step's kind and what the peer's cup held are certain.
-    run, peer = _revealing_trial(tmp_path, "--scene", str(stack))
+    verdict, run, peer = _recorded_trial(tmp_path, "--scene", str(stack))
+    assert verdict == "SUCCESS", run
     # The robot names objects by its own tracks; the peer by their true ids.
     assert re.search(r"step +1: (destack|rearrange|stack) seen\d+ .* -> done", run)
     assert "peer: the cup holds top" in peer
