@@ -57,7 +57,7 @@ class Belief:
     target_bound: Prism | None = None  # where the seen target lies (OccupancyModel.bound)
     felt: tuple[Prism, ...] = ()  # where the tool met something no estimate explains
     blocked: tuple[Action, ...] = ()  # moves that met something, or pushes seen to do nothing
-    lost: tuple[Action, ...] = ()  # suction moves whose object came off the cup: that grasp
+    lost: tuple[Action, ...] = ()  # suction moves that lost their object: not grasped there again
     # The moves of the steps since the last one not done as asked (stopped, a physical outcome),
     # oldest first, a blocked one as a move of nothing: the shelf as it was after any of them
     # is known exactly.
