@@ -7,6 +7,10 @@ single ``error: ...`` line naming the file and the problem, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import faulthandler
+import io
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -53,9 +57,20 @@ def load_config(path: Path | None) -> Config:
     return DEFAULT if path is None else Config.load(path)
 
 
+def _stacks_on_sigusr1() -> None:
+    """``kill -USR1 PID`` prints every thread's stack on stderr: where a command that seems
+    hung waits."""
+    if not hasattr(signal, "SIGUSR1"):
+        return
+    # No file descriptor behind stderr (a caller's captured stream): nothing to register.
+    with contextlib.suppress(AttributeError, ValueError, io.UnsupportedOperation):
+        faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True)
+
+
 def run_cli(body: Callable[[], int]) -> int:
     """Run a command body, turning bad input into one line and exit status 2."""
     keep_freed_memory()  # before the first frame: every command may perceive
+    _stacks_on_sigusr1()
     try:
         return body()
     except BAD_INPUT_ERRORS as exc:

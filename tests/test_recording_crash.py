@@ -79,6 +79,25 @@ def test_after_sigterm_the_file_is_complete(tmp_path):
     assert summary is not None and summary.statistics.message_count > seen
 
 
+def test_sigusr1_prints_every_threads_stack_and_the_trial_goes_on(tmp_path):
+    # What to send a run that seems hung (kill -USR1 PID): the stacks say where it waits.
+    path = tmp_path / "dumped.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "staxbt.run", "--record", str(path)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while _ticks(path) < 5 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the trial ended before the signal"
+        proc.send_signal(signal.SIGUSR1)
+        _, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "most recent call first" in stderr and "staxbt" in stderr
+    assert proc.returncode in (0, 1) and read_recording(path).complete  # it went on to its end
+
+
 def test_recover_refuses_to_overwrite_its_source(tmp_path, capsys):
     path = tmp_path / "x.mcap"
     _killed_trial(path, signal.SIGKILL)

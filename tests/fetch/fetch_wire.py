@@ -98,7 +98,14 @@ def interrupted_recording(cwd: Path, timeout: float) -> tuple[int, Lines]:
         run = peer.run("--record", str(cwd / "trial.mcap"))
         run.wait_for("step  1:", timeout)
         run.proc.send_signal(signal.SIGINT)
-        return run.finish(15), run
+        try:
+            return run.finish(15), run
+        except subprocess.TimeoutExpired:
+            run.proc.send_signal(signal.SIGUSR1)  # staxbt.cli: every thread's stack
+            time.sleep(2.0)
+            run.proc.kill()
+            run.finish(15)
+            raise AssertionError(f"still running 15 s after Ctrl-C:\n{run.text}") from None
     finally:
         peer.stop()
 

@@ -293,7 +293,11 @@ class Bridge:
                 with contextlib.suppress(RuntimeError):
                     loop.call_soon_threadsafe(self._beat.cancel)
             if proto is not None and not self._down.is_set():
-                ros.close()  # sends the close frame; the bridge answers and the socket closes
+                # Sends the close frame; the bridge answers and the socket closes. roslibpy
+                # waits for a ready connection first, 10 s by default, then raises: a close
+                # (a Ctrl-C's included) must neither wait that long nor fail.
+                with contextlib.suppress(roslibpy.core.RosTimeoutError):
+                    ros.close(timeout=1.0)
                 if not self._down.wait(1.0) and loop is not None and not loop.is_closed():
                     with contextlib.suppress(RuntimeError):
                         loop.call_soon_threadsafe(proto.dropConnection, True)
