@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from functools import lru_cache
 
 from staxbt.config import DEFAULT, Config
@@ -56,3 +57,10 @@ def stacked_shelf():
          cyl("c", 0.04, 0.10, (-0.25, 0.05, 0.0)),
          box("s", (0.06, 0.06, 0.06), (-0.1, 0.15, 0.0))],
         support={"top": "base"})
+
+
+def interruptible() -> None:
+    """``preexec_fn`` of a child a test will Ctrl-C: SIGINT as a terminal's foreground job has
+    it. A shell's background job (a CI runner's, say) starts with SIGINT ignored, and Python
+    then keeps ignoring it: the child would never see the interrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

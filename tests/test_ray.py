@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import interruptible
+
 pytest.importorskip("ray")
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -106,12 +108,10 @@ def test_a_trial_lost_for_good_is_a_failed_row_that_says_why(tmp_path) -> None:
 
 def test_an_interrupted_ray_sweep_resumes_without_repeating_a_trial(tmp_path) -> None:
     out = tmp_path / "resumed"
-    # Sixteen-object episodes take seconds each: twelve ten-object ones once all finished
-    # within a second of the third row, before the interrupt was handled.
-    sweep = _bench(out, "--policies", "darss", "--objects", "16", "--trials", "8",
+    sweep = _bench(out, "--policies", "darss", "--objects", "10", "--trials", "12",
                    "--executor", "ray")
     proc = subprocess.Popen(sweep, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=interruptible)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
         if (out / "trials.csv").exists() and len(_rows(out)) >= 3:
@@ -120,12 +120,12 @@ def test_an_interrupted_ray_sweep_resumes_without_repeating_a_trial(tmp_path) ->
         time.sleep(0.1)
     _, stderr = proc.communicate(timeout=120)
     first = _rows(out)
-    assert proc.returncode == 130 and 3 <= len(first) < 8, (proc.returncode, stderr)
+    assert proc.returncode == 130 and 3 <= len(first) < 12, (proc.returncode, stderr)
     again = subprocess.run(sweep, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     rows = _rows(out)
     assert rows[:len(first)] == first  # what was done stays, once
-    assert sorted(int(r["scene_index"]) for r in rows) == list(range(8))
+    assert sorted(int(r["scene_index"]) for r in rows) == list(range(12))
 
 
 def test_a_dataset_made_on_ray_is_the_local_one(tmp_path) -> None:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from staxbt.world.scene import Scene, save_scenes
 
-from helpers import box, make_state, target_at
+from helpers import box, interruptible, make_state, target_at
 
 RATE = 10  # simulated seconds per wall-clock second: the tests' trials take seconds
 START_TIMEOUT = 60.0
@@ -60,7 +60,8 @@ class Lines:
 def _spawn(args: list[str], cwd: Path) -> Lines:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", *args], cwd=cwd, env=env, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            preexec_fn=interruptible)
     return Lines(proc)
 
 
