@@ -14,14 +14,13 @@ the peer's bellows cup window (``fetch_sim.GRIP_TOLERANCE`` below to ``BELLOWS_S
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from staxbt.actions.generate import generate_actions
 from staxbt.actions.planning import scene_from_belief
-from staxbt.config import Config
+from staxbt.config import DEFAULT, Config
 from staxbt.perception.belief import perceive
 from staxbt.render.camera import Camera
 from staxbt.render.renderer import visibility_for
@@ -32,14 +31,8 @@ from staxbt.world.geometry import Prism
 
 # The camera where the Fetch looks from (the base at [fetch] observe_y, the torso down, the
 # head pointed at the shelf), as the peer's tf puts it, with the Fetch's perception.
-FETCH_POSE = """[perception]
-segmentation = "rgbd"
-
-[sensor]
-model = "carmine"
-position = [0.02, 1.1320, 0.495]
-tilt = 15.86
-"""
+FETCH_POSE = {"perception": {"segmentation": "rgbd"},
+              "sensor": {"model": "carmine", "position": (0.02, 1.1320, 0.495), "tilt": 15.86}}
 
 
 def on_face(p: Prism, x: float, y: float) -> bool:
@@ -77,13 +70,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--shelves", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    if args.config is None:
-        with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
-            f.write(FETCH_POSE)
-        config = Config.load(f.name)
-        Path(f.name).unlink()
-    else:
-        config = Config.load(args.config)
+    config = DEFAULT.with_overrides(**FETCH_POSE) if args.config is None \
+        else Config.load(args.config)
     off, total, heights = measure(config, args.objects, args.shelves, args.seed)
     mm = 1000 * np.asarray(heights)
     outside = int(np.sum((mm < -1000 * GRIP_TOLERANCE) | (mm > 1000 * BELLOWS_STROKE)))
