@@ -16,12 +16,14 @@ import numpy as np
 
 from staxbt.actions.generate import DAR, FULL, NO_DESTACK, NO_STACK, ActionSet, generate_actions
 from staxbt.actions.planning import PlanningScene, scene_from_belief, scene_from_state
+from staxbt.actions.prediction import predicted_mask
 from staxbt.perception.belief import Belief
 from staxbt.perception.occupancy import occupancy_model
 from staxbt.policies.base import PolicyBase, register
 from staxbt.policies.lookahead import after_move, blocked_objects, freed_by
 from staxbt.policies.mctsss import root_node
 from staxbt.policies.scoring import column_support, prefix_sums, rank_by
+from staxbt.render.camera import Camera
 from staxbt.render.renderer import target_visibility
 from staxbt.world.action import Action
 from staxbt.world.first_order import apply_action
@@ -38,6 +40,24 @@ def support_reduction(belief: Belief, actions: list[Action],
     return np.array([now[a.object_id] - column_support(prefix, a.columns) for a in actions])
 
 
+def seen_covered(belief: Belief, actions: list[Action], scene: PlanningScene,
+                 camera: Camera) -> np.ndarray:
+    """The seen target's pixels each action would hide: those its object's predicted mask
+    covers. P' counts only the target's hidden pixels, so Eq. 2 alone scores a move in front
+    of the seen part as if that part were empty shelf."""
+    out = np.zeros(len(actions))
+    if scene.view is None or not belief.target_mask.any():
+        return out
+    objects = {o.id: o for o in scene.objects}
+    for i, a in enumerate(actions):
+        o = objects[a.object_id]
+        shown = predicted_mask(scene.view, o.label, o.inner.shifted(a.dx, a.dy, a.dz), camera)
+        if shown is not None:
+            (r0, r1, c0, c1), mask = shown
+            out[i] = np.count_nonzero(mask & belief.target_mask[r0:r1, c0:c1])
+    return out
+
+
 @register
 class Darss(PolicyBase):
     """Distribution Area Reduction for Stacked Shelves."""
@@ -47,25 +67,37 @@ class Darss(PolicyBase):
     PARAMS: ClassVar[dict] = {
         "enabling": (int, 0, "1: where no move reduces anything, a move that makes one possible "
                    "first", (0, 1)),
+        "seen": (int, 0, "1: a move loses the pixels of the seen target it would hide", (0, 1)),
     }
 
     def rank(self, belief: Belief) -> list[Action]:
         scene = scene_from_belief(belief)
-        actions = self.candidates(belief, self.kinds, scene=scene)
-        score = support_reduction(belief, actions, scene)
+        generated = generate_actions(scene, self.config, self.camera, self.kinds)
+        actions = generated if self.reach is None else self.reach(belief, generated)
+        score = self._score(belief, actions, scene)
         if self.param("enabling") and len(actions) and score.max() <= 1e-9:
-            return _by_enabling(actions, score, self._enabling(belief, scene, actions, score),
-                                self.ties())
+            kept = set(actions)
+            held = _held_back(belief, [a for a in generated if a not in kept], scene, self)
+            enabling = self._enabling(belief, scene, actions, score, held)
+            return _by_enabling(actions, score, enabling, self.ties())
         return rank_by(actions, score, self.ties())
 
+    def _score(self, belief: Belief, actions: list[Action], scene: PlanningScene) -> np.ndarray:
+        """Eq. 2, less the seen target's pixels a move would hide (``seen=1``)."""
+        score = support_reduction(belief, actions, scene)
+        if self.param("seen") and len(actions):
+            score = score - seen_covered(belief, actions, scene, self.camera)
+        return score
+
     def _enabling(self, belief: Belief, scene: PlanningScene, actions: list[Action],
-                  score: np.ndarray) -> np.ndarray:
+                  score: np.ndarray, held: set[str]) -> np.ndarray:
         """For each action tied at the best score: the most support a move then possible, of
-        an object that cannot be moved now, would reduce on the predicted shelf (0 for the
+        an object that cannot be moved now or only in ways that reduce nothing (``held``: its
+        reducing moves are beyond the arm), would reduce on the predicted shelf (0 for the
         rest). An object the arm cannot reach behind another is the usual case: moving the
         other one first is what Eq. 2's ties would leave to chance."""
         out = np.zeros(len(actions))
-        blocked = blocked_objects(scene, actions)
+        blocked = blocked_objects(scene, actions) | held
         if not blocked:
             return out
         root = root_node(belief, actions, self.camera, occupancy_model(self.config, self.camera))
@@ -76,8 +108,17 @@ class Darss(PolicyBase):
             after, freed = freed_by(scene, a, after_move(root, o.label, o, a), self.config,
                                     self.camera, self.kinds, blocked, self.reach)
             if freed:
-                out[i] = max(0.0, float(support_reduction(belief, freed, after).max()))
+                out[i] = max(0.0, float(self._score(belief, freed, after).max()))
         return out
+
+
+def _held_back(belief: Belief, dropped: list[Action], scene: PlanningScene,
+               policy: Darss) -> set[str]:
+    """The objects with a move the arm cannot make that would reduce support."""
+    if not dropped:
+        return set()
+    score = policy._score(belief, dropped, scene)
+    return {a.object_id for a, s in zip(dropped, score, strict=True) if s > 1e-9}
 
 
 def _by_enabling(actions: list[Action], score: np.ndarray, enabling: np.ndarray,
