@@ -2,7 +2,7 @@
 
     python benchmarks/bench_sim.py                       # 50 trials at 10 objects
     python benchmarks/bench_sim.py --trials 10 --workers 1
-    python benchmarks/bench_sim.py --policy darss:enabling=1   # the default tree's DARSS
+    python benchmarks/bench_sim.py --policy darss:enabling=1,seen=1   # the default tree's DARSS
 
 Three robots run every scene: ``foss`` (no arm: every action the first-order model accepts is
 executed), ``foss+reach`` (the same, but actions that the Fetch arm cannot reach fail as
@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="comma-separated torso heights the arm may act at (m)")
     parser.add_argument("--policy", default="darss",
                         help="the policy every robot runs (default darss; the default tree's "
-                        "is darss:enabling=1)")
+                        "is darss:enabling=1,seen=1)")
     args = parser.parse_args(argv)
     config = DEFAULT.with_overrides(sim={"shelf_elevation": args.elevation,
                                          "base_torsos": args.torsos})

@@ -26,9 +26,10 @@ from helpers import box, make_state, target_at
 REACH = DEFAULT.with_overrides(motion={"foss_reach": True})
 
 
-def test_the_seen_pixels_a_move_would_hide_are_those_the_next_frame_no_longer_shows() -> None:
+def test_the_seen_pixels_a_move_may_hide_include_all_the_next_frame_no_longer_shows() -> None:
     # "a" hides half the target; some of its moves put it before the other half. On exact
-    # frames the count predicted from the belief is what the frame after the move loses.
+    # frames the count, from the moved object's outer prism, is at least what the frame after
+    # the move loses, and nothing where the frame loses nothing.
     state = make_state([box("a", (0.06, 0.04, 0.12), (0.03, -0.05, 0.0)),
                         box("g", (0.05, 0.05, 0.08), (-0.3, 0.1, 0.0))],
                        target=target_at(0.0, -0.2))
@@ -44,11 +45,13 @@ def test_the_seen_pixels_a_move_would_hide_are_those_the_next_frame_no_longer_sh
         assert after.status == "done", action
         frame = perceive(FossRobot(DEFAULT, Scene(after.state)).observe(), DEFAULT)
         lost.append(np.count_nonzero(belief.target_mask & ~frame.target_mask))
-    assert np.array_equal(covered, lost)
-    assert max(lost) > 10 and min(lost) == 0  # some moves hide part of it, others none
+    lost = np.array(lost)
+    assert np.all(covered >= lost) and np.all(covered[lost == 0] == 0)
+    assert lost.max() > 10 and lost.min() == 0  # some moves hide part of it, others none
+    assert covered.sum() <= 2 * lost.sum()  # the outer prism's margin, not a blanket refusal
 
 
-def test_with_seen_a_moves_score_is_eq2_less_the_seen_pixels_it_hides() -> None:
+def test_with_seen_a_moves_score_is_eq2_less_the_seen_pixels_it_may_hide() -> None:
     state = make_state([box("a", (0.06, 0.04, 0.12), (0.03, -0.05, 0.0)),
                         box("g", (0.05, 0.05, 0.08), (-0.3, 0.1, 0.0))],
                        target=target_at(0.0, -0.2))

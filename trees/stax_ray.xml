@@ -1,9 +1,10 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
   The mechanical-search loop of the paper (DARSS), with the recoveries of DESIGN.md §3.
-  darss:enabling=1: where no move the arm can make reduces anything, a move that makes such
-  a move possible next comes first (Eq. 2 would leave that tie to chance; an arm that cannot
-  reach the occluder past its neighbour meets it often).
+  darss:enabling=1,seen=1: where no move the arm can make reduces anything, a move that makes
+  such a move possible next comes first (Eq. 2 would leave that tie to chance; an arm that
+  cannot reach the occluder past its neighbour meets it often); and a move loses the pixels of
+  the seen target it would hide (Eq. 2 counts only the target's hidden pixels).
   Blackboard inputs set by `python -m staxbt.run`: {horizon} (H), {threshold} (V), {steps} = 0.
 -->
 <root BTCPP_format="4" main_tree_to_execute="StaxRay">
@@ -31,11 +32,11 @@
     <Sequence name="step">
       <!-- A noisy frame can leave nothing to rank: look once more before giving up. -->
       <Fallback name="rank, or look once more">
-        <SelectAction name="rank" policy="darss:enabling=1" belief="{belief}" ranked="{ranked}"
+        <SelectAction name="rank" policy="darss:enabling=1,seen=1" belief="{belief}" ranked="{ranked}"
                       decision_s="{decision_s}"/>
         <Sequence name="nothing to rank: look again">
           <Perceive name="look before ranking again" belief="{belief}"/>
-          <SelectAction name="rank again" policy="darss:enabling=1" belief="{belief}" ranked="{ranked}"
+          <SelectAction name="rank again" policy="darss:enabling=1,seen=1" belief="{belief}" ranked="{ranked}"
                         decision_s="{decision_s}"/>
         </Sequence>
         <FailTrial reason="no action to rank, twice" failure="{failure}"/>

@@ -42,16 +42,18 @@ def support_reduction(belief: Belief, actions: list[Action],
 
 def seen_covered(belief: Belief, actions: list[Action], scene: PlanningScene,
                  camera: Camera) -> np.ndarray:
-    """The seen target's pixels each action would hide: those its object's predicted mask
-    covers. P' counts only the target's hidden pixels, so Eq. 2 alone scores a move in front
-    of the seen part as if that part were empty shelf."""
+    """The seen target's pixels each action may hide: those the predicted mask of its
+    object's outer prism covers (an estimate's inner prism is smaller than the object; on a
+    noisy frame it let a box be put before the seen part). P' counts only the target's
+    hidden pixels, so Eq. 2 alone scores a move in front of the seen part as if that part
+    were empty shelf."""
     out = np.zeros(len(actions))
     if scene.view is None or not belief.target_mask.any():
         return out
     objects = {o.id: o for o in scene.objects}
     for i, a in enumerate(actions):
         o = objects[a.object_id]
-        shown = predicted_mask(scene.view, o.label, o.inner.shifted(a.dx, a.dy, a.dz), camera)
+        shown = predicted_mask(scene.view, o.label, o.outer.shifted(a.dx, a.dy, a.dz), camera)
         if shown is not None:
             (r0, r1, c0, c1), mask = shown
             out[i] = np.count_nonzero(mask & belief.target_mask[r0:r1, c0:c1])
@@ -67,7 +69,7 @@ class Darss(PolicyBase):
     PARAMS: ClassVar[dict] = {
         "enabling": (int, 0, "1: where no move reduces anything, a move that makes one possible "
                    "first", (0, 1)),
-        "seen": (int, 0, "1: a move loses the pixels of the seen target it would hide", (0, 1)),
+        "seen": (int, 0, "1: a move loses the pixels of the seen target it may hide", (0, 1)),
     }
 
     def rank(self, belief: Belief) -> list[Action]:
