@@ -1,10 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
   The mechanical-search loop of the paper (DARSS), with the recoveries of DESIGN.md §3.
-  darss:enabling=1,seen=1: where no move the arm can make reduces anything, a move that makes
-  such a move possible next comes first (Eq. 2 would leave that tie to chance; an arm that
-  cannot reach the occluder past its neighbour meets it often); and a move loses the pixels of
-  the seen target it would hide (Eq. 2 counts only the target's hidden pixels).
+  darss:enabling=1,seen=1: where no move the arm can make reduces anything, one that makes such
+  a move possible comes first (Eq. 2 leaves that tie to chance: README, "Policies"), and a move
+  loses the seen target's pixels it may hide (P' counts only the hidden ones).
   Blackboard inputs set by `python -m staxbt.run`: {horizon} (H), {threshold} (V), {steps} = 0.
 -->
 <root BTCPP_format="4" main_tree_to_execute="StaxRay">
