@@ -20,19 +20,25 @@ from staxbt.robots.foss import FossRobot
 from staxbt.world.first_order import apply_action
 from staxbt.world.generate import generate_scene, scene_seed
 from staxbt.world.scene import Scene
+from staxbt.world.state import ShelfState
 
 from helpers import box, make_state, target_at
 
 REACH = DEFAULT.with_overrides(motion={"foss_reach": True})
 
 
+def _half_hidden() -> ShelfState:
+    """"a" hides the target's left half; "g" stands aside."""
+    return make_state([box("a", (0.06, 0.04, 0.12), (0.03, -0.05, 0.0)),
+                       box("g", (0.05, 0.05, 0.08), (-0.3, 0.1, 0.0))],
+                      target=target_at(0.0, -0.2))
+
+
 def test_the_seen_pixels_a_move_may_hide_include_all_the_next_frame_no_longer_shows() -> None:
     # "a" hides half the target; some of its moves put it before the other half. On exact
     # frames the count, from the moved object's outer prism, is at least what the frame after
     # the move loses, and nothing where the frame loses nothing.
-    state = make_state([box("a", (0.06, 0.04, 0.12), (0.03, -0.05, 0.0)),
-                        box("g", (0.05, 0.05, 0.08), (-0.3, 0.1, 0.0))],
-                       target=target_at(0.0, -0.2))
+    state = _half_hidden()
     robot = FossRobot(DEFAULT, Scene(state))
     belief = perceive(robot.observe(), DEFAULT)
     assert belief.visibility == pytest.approx(0.5, abs=0.05)
@@ -52,9 +58,7 @@ def test_the_seen_pixels_a_move_may_hide_include_all_the_next_frame_no_longer_sh
 
 
 def test_with_seen_a_moves_score_is_eq2_less_the_seen_pixels_it_may_hide() -> None:
-    state = make_state([box("a", (0.06, 0.04, 0.12), (0.03, -0.05, 0.0)),
-                        box("g", (0.05, 0.05, 0.08), (-0.3, 0.1, 0.0))],
-                       target=target_at(0.0, -0.2))
+    state = _half_hidden()
     robot = FossRobot(DEFAULT, Scene(state))
     belief = perceive(robot.observe(), DEFAULT)
     policy = make_policy("darss:seen=1", DEFAULT, robot.camera)
