@@ -79,17 +79,26 @@ class Darss(PolicyBase):
         score = self._score(belief, actions, scene)
         if self.param("enabling") and len(actions) and score.max() <= 1e-9:
             kept = set(actions)
-            held = _held_back(belief, [a for a in generated if a not in kept], scene, self)
+            held = self._held_back(belief, [a for a in generated if a not in kept], scene)
             enabling = self._enabling(belief, scene, actions, score, held)
             return _by_enabling(actions, score, enabling, self.ties())
         return rank_by(actions, score, self.ties())
 
     def _score(self, belief: Belief, actions: list[Action], scene: PlanningScene) -> np.ndarray:
-        """Eq. 2, less the seen target's pixels a move would hide (``seen=1``)."""
+        """Eq. 2, less the seen target's pixels a move may hide (``seen=1``)."""
         score = support_reduction(belief, actions, scene)
         if self.param("seen") and len(actions):
             score = score - seen_covered(belief, actions, scene, self.camera)
         return score
+
+    def _held_back(self, belief: Belief, dropped: list[Action],
+                   scene: PlanningScene) -> set[str]:
+        """The objects with a move the arm cannot make (``dropped``) that would reduce
+        support."""
+        if not dropped:
+            return set()
+        score = self._score(belief, dropped, scene)
+        return {a.object_id for a, s in zip(dropped, score, strict=True) if s > 1e-9}
 
     def _enabling(self, belief: Belief, scene: PlanningScene, actions: list[Action],
                   score: np.ndarray, held: set[str]) -> np.ndarray:
@@ -112,15 +121,6 @@ class Darss(PolicyBase):
             if freed:
                 out[i] = max(0.0, float(self._score(belief, freed, after).max()))
         return out
-
-
-def _held_back(belief: Belief, dropped: list[Action], scene: PlanningScene,
-               policy: Darss) -> set[str]:
-    """The objects with a move the arm cannot make that would reduce support."""
-    if not dropped:
-        return set()
-    score = policy._score(belief, dropped, scene)
-    return {a.object_id for a, s in zip(dropped, score, strict=True) if s > 1e-9}
 
 
 def _by_enabling(actions: list[Action], score: np.ndarray, enabling: np.ndarray,
