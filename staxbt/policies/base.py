@@ -68,8 +68,11 @@ class PolicyBase:
         """The generated actions of ``kinds`` on the belief (its planning ``scene``, when the
         caller has it) that the arm can make."""
         scene = scene_from_belief(belief) if scene is None else scene
-        actions = generate_actions(scene, self.config, self.camera, kinds)
-        return actions if self.reach is None else self.reach(belief, actions)
+        return self.reachable(belief, generate_actions(scene, self.config, self.camera, kinds))
+
+    def reachable(self, source: Belief | PlanningScene, actions: list[Action]) -> list[Action]:
+        """Those of ``actions`` the paired robot's arm can make (all, without a robot)."""
+        return actions if self.reach is None else self.reach(source, actions)
 
     def preprocess(self, state: ShelfState) -> ShelfState:
         """Change the shelf before the episode (only DAR (destacked) does)."""

@@ -75,7 +75,7 @@ class Darss(PolicyBase):
     def rank(self, belief: Belief) -> list[Action]:
         scene = scene_from_belief(belief)
         generated = generate_actions(scene, self.config, self.camera, self.kinds)
-        actions = generated if self.reach is None else self.reach(belief, generated)
+        actions = self.reachable(belief, generated)
         score = self._score(belief, actions, scene)
         if self.param("enabling") and len(actions) and score.max() <= 1e-9:
             kept = set(actions)

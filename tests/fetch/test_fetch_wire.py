@@ -83,7 +83,7 @@ def test_the_default_trial_over_the_wire_runs_to_its_verdict_and_reads_back(tmp_
     # The default 10-object shelf and the default tree, as a user first runs them. Which moves
     # DARSS makes varies from run to run (the wire's timing moves the base's last millimetre,
     # README "What is simplified"), and so does the verdict: how often it reveals the target
-    # is measured by benchmarks/bench_wire.py, not asserted here.
+    # is measured by benchmarks/bench_wire_trials.py, not asserted here.
     verdict, run, _ = _recorded_trial(tmp_path, timeout=DEFAULT_TRIAL_TIMEOUT)
     # A trial may end short of the target (the horizon, no feasible action left), never in a
     # fault of the robot or of the wire.
