@@ -20,7 +20,8 @@ Units: metres; positions in the shelf frame.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -83,34 +84,69 @@ def push_tool_volumes(action: Action, obj: ShelfObject,
     return way_in, parts
 
 
+@dataclass(frozen=True)
+class ToolContact:
+    """Where the pushing tool first meets another solid: ``by`` names it, ``travel`` is how far
+    the tool can go before touching (0 when its way in is blocked) and ``felt`` a volume just
+    inside the solid at that contact."""
+
+    by: str
+    travel: float
+    way_in: bool
+    felt: Prism
+
+
+def push_tool_contact(action: Action, obj: ShelfObject, solids: Iterable[tuple[str, Prism]],
+                      config: Config) -> ToolContact | None:
+    """The first contact of the tool pushing ``obj`` as ``action`` asks with any of ``solids``
+    (id and prism; ``obj`` is not among them), None when it meets none of them: on the true
+    state for the robot, on the believed prisms for the reach filter."""
+    way_in, parts = push_tool_volumes(action, obj, config)
+    tol = config.actions.contact_tolerance
+    solids = list(solids)
+    for oid, prism in solids:
+        if collide(way_in, prism, tol):
+            return ToolContact(oid, 0.0, True, overlap(way_in, prism))
+    direction = 1 if action.dx > 0 else -1
+    travel, met = math.inf, None
+    for part in parts:
+        for oid, prism in solids:
+            d = free_distance_x(part, prism, direction, tol)
+            if d < travel:
+                travel, met = d, (oid, part, prism)
+    if met is None:
+        return None
+    oid, part, prism = met
+    return ToolContact(oid, travel, False,
+                       overlap(part.shifted(direction * (travel + FEEL)), prism))
+
+
+def push_tool_length(contact: ToolContact | None, config: Config) -> float:
+    """How far the object moves before the tool meets ``contact`` (inf: nothing met). The tool
+    starts ``push_gap`` from the face, so the object moves that much less than the tool."""
+    if contact is None:
+        return math.inf
+    return 0.0 if contact.way_in else contact.travel - config.motion.push_gap
+
+
 def _guard_push(action: Action, before: ShelfState, result: MoveResult,
                 config: Config) -> tuple[Action, MoveResult]:
     obj = before.get(action.object_id)
-    way_in, parts = push_tool_volumes(action, obj, config)
-    tol = config.actions.contact_tolerance
-    others = [o for o in before.all_objects() if o.id != obj.id]
-    for other in others:
-        if collide(way_in, other.prism, tol):
-            return action, MoveResult(before, "blocked", f"the tool's way in beside {obj.id} "
-                                      f"is blocked by {other.id}", blocked_by=other.id,
-                                      felt=overlap(way_in, other.prism))
-    direction = 1 if action.dx > 0 else -1
-    travel, by, met = math.inf, "", None
-    for part in parts:
-        for other in others:
-            d = free_distance_x(part, other.prism, direction, tol)
-            if d < travel:
-                travel, by, met = d, other.id, (part, other.prism)
-    # The tool starts push_gap from the face: the object moves that much less than the tool.
-    distance = travel - config.motion.push_gap
+    solids = [(o.id, o.prism) for o in before.all_objects() if o.id != obj.id]
+    contact = push_tool_contact(action, obj, solids, config)
+    distance = push_tool_length(contact, config)
     if distance >= abs(action.dx) - 1e-9:
         return action, result
+    if contact.way_in:
+        return action, MoveResult(before, "blocked", f"the tool's way in beside {obj.id} "
+                                  f"is blocked by {contact.by}", blocked_by=contact.by,
+                                  felt=contact.felt)
     if distance < NO_MOTION:
-        part, other = met
-        felt = overlap(part.shifted(direction * (travel + FEEL)), other)
         return action, MoveResult(before, "blocked", f"pushing {obj.id}, the tool would push "
-                                  f"{by} along", blocked_by=by, felt=felt)
+                                  f"{contact.by} along", blocked_by=contact.by,
+                                  felt=contact.felt)
+    direction = 1 if action.dx > 0 else -1
     shorter = replace(action, dx=direction * float(np.round(distance, 6)))
     moved = apply_action(before, shorter, config.actions)
     return shorter, MoveResult(moved.state, "stopped", f"stopped after {distance:.3f} m: the "
-                               f"tool met {by}", blocked_by=by)
+                               f"tool met {contact.by}", blocked_by=contact.by)

@@ -41,7 +41,8 @@ Units: metres, seconds, radians; positions in the shelf frame.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -54,6 +55,7 @@ from staxbt.motion.path import tool_path
 from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
 from staxbt.motion.timing import Timing
 from staxbt.perception.belief import Belief
+from staxbt.robots.guarded import NO_MOTION, push_tool_contact, push_tool_length
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism
 from staxbt.world.objects import ShelfObject
@@ -180,16 +182,53 @@ class ReachFilter:
 
     def __call__(self, source: Belief | PlanningScene, actions: list[Action]) -> list[Action]:
         """The actions the hand can make, on a belief or on a planning scene (a policy's
-        prediction of the shelf after a move: its objects' outer prisms and tops)."""
+        prediction of the shelf after a move: its objects' outer prisms and tops), each push
+        as far as its tool can go before it meets a believed solid (:meth:`tool_push`)."""
         if isinstance(source, Belief):
+            planners = {o.id: estimate(source, o.id) for o in source.objects}
+            inner = {o.id: o.inner for o in source.objects}
             boxes = _boxes(source)
-            return [a for a in actions if self.why_not(source, a, boxes) is None]
-        # A planning object's inner prism rises to the estimate's top, as the belief's does.
-        moved = {o.id: _planners_object(o.id, o.outer, o.inner.z1, o.outer.circle)
-                 for o in source.objects}
-        boxes = {o.id: ShelfBox.of_prism(o.id, o.outer) for o in source.objects}
-        return [a for a in actions
-                if a.object_id in moved and self._why_not(moved[a.object_id], a, boxes) is None]
+            known = ([source.target_bound] if source.target_bound else []) + list(source.felt)
+        else:
+            # A planning object's inner prism rises to the estimate's top, as the belief's does.
+            planners = {o.id: _planners_object(o.id, o.outer, o.inner.z1, o.outer.circle)
+                        for o in source.objects}
+            boxes = {o.id: ShelfBox.of_prism(o.id, o.outer) for o in source.objects}
+            inner = {o.id: o.inner for o in source.objects}
+            known = list(source.obstacles)
+        solids = [(o.id, o.outer) for o in source.objects]
+        solids += [(f"(obstacle {k + 1})", p) for k, p in enumerate(known)]
+        out: dict[Action, None] = {}  # ordered, and two pushes cut to one length are one
+        for action in actions:
+            obj = planners.get(action.object_id)
+            made = None if obj is None else self.tool_push(obj, action, solids,
+                                                           inner[action.object_id])
+            if made is not None and self._why_not(obj, made, boxes) is None:
+                out[made] = None
+        return list(out)
+
+    def tool_push(self, obj: ShelfObject, action: Action, solids: list[tuple[str, Prism]],
+                  inner: Prism | None = None) -> Action | None:
+        """A push as far as its tool (blade and shaft) can go before it meets one of the
+        believed ``solids``, None when it cannot get in or move 1 mm (the robot's guarded
+        move: :func:`staxbt.robots.guarded.push_tool_contact`); other actions unchanged.
+        ``obj`` is the outer estimate; with its ``inner`` prism the push is shorter by as much
+        as the true face the tool starts at may lie further in the push's direction. Without
+        this the arm was asked, step after step, for the whole push, and stopped where the
+        belief could have said."""
+        if action.kind != "push":
+            return action
+        others = [(oid, p) for oid, p in solids if oid != action.object_id]
+        length = push_tool_length(push_tool_contact(action, obj, others, self.config),
+                                  self.config)
+        if inner is not None:
+            p = obj.prism
+            length -= max(0.0, inner.x0 - p.x0 if action.dx > 0 else p.x1 - inner.x1)
+        if length >= abs(action.dx) - 1e-9:
+            return action
+        if length < NO_MOTION:
+            return None
+        return replace(action, dx=math.copysign(float(np.round(length, 6)), action.dx))
 
     def why_not(self, belief: Belief, action: Action,
                 boxes: dict[str, ShelfBox] | None = None) -> str | None:

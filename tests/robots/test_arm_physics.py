@@ -16,7 +16,9 @@ from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
 from staxbt.motion.tool import working_pose
 from staxbt.perception.belief import perceive
 from staxbt.policies.base import make_policy
+from staxbt.render.camera import Camera
 from staxbt.robots.base import PHYSICAL_OUTCOMES, Outcome
+from staxbt.robots.foss import FossRobot
 from staxbt.robots.guarded import guarded_move
 from staxbt.robots.reach import (
     ReachFilter,
@@ -29,7 +31,7 @@ from staxbt.robots.sim import SimRobot
 from staxbt.world.action import Action
 from staxbt.world.scene import Scene
 
-from helpers import box, generated, make_state
+from helpers import box, generated, make_state, observe
 
 CONFIG = DEFAULT
 # "a" at the back; "f", tall and thin, in front of it and 4-8 cm to its side: out of the
@@ -139,6 +141,53 @@ def test_the_reach_filter_is_never_stricter_than_the_planner() -> None:
                                  obstacles=believed_obstacles(belief, action.object_id))
             assert isinstance(result, KinematicFailure), action
     assert dropped >= 5
+
+
+def test_the_reach_filter_cuts_a_push_where_its_tool_would_meet_a_believed_object() -> None:
+    # "f" stands in front of a's path: the thin blade slides a past it, the tool's shaft meets
+    # it after 0.100 m (tests/robots/test_sim.py). f is seen, so the filter asks for no more,
+    # and the robot makes the push as asked: done, not stopped. The other way is clear.
+    state = make_state([box("a", (0.06, 0.06, 0.06), (0.0, -0.1, 0.0)),
+                        box("f", (0.06, 0.06, 0.06), (0.1, 0.05, 0.0))])
+    belief = perceive(observe(state), CONFIG)
+    assert belief.has("f")
+    reach = ReachFilter(CONFIG)
+    (cut,) = reach(belief, [Action("push", "a", dx=0.2)])
+    assert 0.09 < cut.dx <= 0.100 + 1e-6
+    robot = FossRobot(CONFIG.with_overrides(motion={"foss_reach": True}), Scene(state))
+    assert robot.execute(cut).status == "done"
+    assert reach(belief, [Action("push", "a", dx=-0.15)]) == [Action("push", "a", dx=-0.15)]
+    # Two pushes cut to the same length are one candidate.
+    assert reach(belief, [Action("push", "a", dx=0.2), Action("push", "a", dx=0.25)]) == [cut]
+
+
+def test_the_reach_filter_drops_a_push_whose_tool_cannot_get_in_past_a_believed_object(
+        ) -> None:
+    # "n" stands in front of "a", in the corridor the tool enters by to push a's -x face.
+    state = make_state([box("a", (0.06, 0.06, 0.10), (0.0, -0.1, 0.0)),
+                        box("n", (0.04, 0.04, 0.10), (-0.06, 0.0, 0.0))])
+    belief = perceive(observe(state), CONFIG)
+    assert ReachFilter(CONFIG)(belief, [Action("push", "a", dx=0.1)]) == []
+
+
+@pytest.mark.parametrize("n", [10, 16])
+def test_no_push_the_filter_keeps_is_stopped_by_what_the_belief_saw(n) -> None:
+    # On generated shelves and exact frames, every push a policy may rank is made by the
+    # robot's guarded tool as asked, or stopped by something hidden: never by an object in
+    # view (before, DARSS asked step after step for a push whose shaft met the box in front).
+    reach, checked = ReachFilter(CONFIG), 0
+    for scene in generated(n, 12, 11):
+        belief = perceive(observe(scene.state), CONFIG)
+        seen = {o.id for o in belief.objects} | ({"target"} if belief.target_bound else set())
+        policy = make_policy("darss", CONFIG, Camera.from_config(CONFIG.camera))
+        for action in reach(belief, policy.candidates(belief)):
+            if action.kind != "push":
+                continue
+            checked += 1
+            _, result = guarded_move(action, scene.state, CONFIG)
+            if result.status in ("stopped", "blocked"):
+                assert result.blocked_by not in seen, (action.describe(), result.reason)
+    assert checked > 25
 
 
 def test_a_policy_paired_with_the_robot_ranks_only_what_the_hand_can_make() -> None:
