@@ -33,7 +33,8 @@ prisms, which the planner keeps every link but the tool off; :func:`estimate` is
 object as the planner's; :class:`ReachFilter` drops, before a policy ranks them, the actions
 whose hand (wrist, palm, tool: placed by the path alone) would meet the shelf or a believed
 object — what the arm cannot make whatever its joints — on the belief, or on the shelf a
-policy predicts after a move (its planning scene).
+policy predicts after a move (its planning scene), and cuts a push to where its tool would meet
+a believed object.
 
 Units: metres, seconds, radians; positions in the shelf frame.
 """
@@ -171,8 +172,9 @@ class ReachFilter:
     """Drops the actions whose hand (:mod:`staxbt.motion.hand`: the wrist, palm and tool,
     placed by the tool's path alone) would meet the shelf or a believed object, from the
     belief and without IK: the check a policy's candidates pass before ranking, so that no
-    decision is spent on an action the arm cannot make. The ranking's order of the rest is
-    the policy's."""
+    decision is spent on an action the arm cannot make. A push is cut to where its tool
+    meets a believed object (:meth:`tool_push`). The ranking's order of the rest is the
+    policy's."""
 
     def __init__(self, config: Config) -> None:
         self.config = config
