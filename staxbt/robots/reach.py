@@ -48,6 +48,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from staxbt.actions.planning import PlanningScene
+from staxbt.actions.prediction import View, predicted_columns
 from staxbt.config import Config
 from staxbt.motion.collision import ShelfBox, shelf_boxes
 from staxbt.motion.hand import path_samples
@@ -56,7 +57,8 @@ from staxbt.motion.path import tool_path
 from staxbt.motion.planner import KinematicFailure, MotionPlan, plan
 from staxbt.motion.timing import Timing
 from staxbt.perception.belief import Belief
-from staxbt.robots.guarded import NO_MOTION, push_tool_contact, push_tool_length
+from staxbt.render.camera import Camera
+from staxbt.robots.guarded import push_tool_contact, push_tool_length
 from staxbt.world.action import Action
 from staxbt.world.geometry import Prism
 from staxbt.world.objects import ShelfObject
@@ -178,6 +180,7 @@ class ReachFilter:
 
     def __init__(self, config: Config) -> None:
         self.config = config
+        self.camera = Camera.from_config(config.camera)  # a planning scene's: the policies'
         self.hand = stations(config).arms[0].hand
         self.shelf = tuple(shelf_boxes(config.shelf, config.sim.shelf_elevation))
         self._shelf_parts = frozenset(b.name for b in self.shelf)
@@ -188,36 +191,45 @@ class ReachFilter:
         as far as its tool can go before it meets a believed solid (:meth:`tool_push`)."""
         if isinstance(source, Belief):
             planners = {o.id: estimate(source, o.id) for o in source.objects}
-            inner = {o.id: o.inner for o in source.objects}
             boxes = _boxes(source)
             known = ([source.target_bound] if source.target_bound else []) + list(source.felt)
+            obs = source.observation
+            view, camera = View(obs.depth, obs.segmentation), obs.camera
         else:
             # A planning object's inner prism rises to the estimate's top, as the belief's does.
             planners = {o.id: _planners_object(o.id, o.outer, o.inner.z1, o.outer.circle)
                         for o in source.objects}
             boxes = {o.id: ShelfBox.of_prism(o.id, o.outer) for o in source.objects}
-            inner = {o.id: o.inner for o in source.objects}
             known = list(source.obstacles)
+            view, camera = source.view, self.camera
+        by_id = {o.id: o for o in source.objects}
         solids = [(o.id, o.outer) for o in source.objects]
         solids += [(f"(obstacle {k + 1})", p) for k, p in enumerate(known)]
         out: dict[Action, None] = {}  # ordered, and two pushes cut to one length are one
         for action in actions:
             obj = planners.get(action.object_id)
-            made = None if obj is None else self.tool_push(obj, action, solids,
-                                                           inner[action.object_id])
-            if made is not None and self._why_not(obj, made, boxes) is None:
-                out[made] = None
+            if obj is None:
+                continue
+            o = by_id[action.object_id]
+            made = self.tool_push(obj, action, solids, o.inner)
+            if made is None or self._why_not(obj, made, boxes) is not None:
+                continue
+            if made is not action:  # the object's silhouette where the cut push leaves it
+                made = replace(made, columns=predicted_columns(
+                    view, o.label, o.inner.shifted(made.dx, 0.0, 0.0), camera))
+            out[made] = None
         return list(out)
 
     def tool_push(self, obj: ShelfObject, action: Action, solids: list[tuple[str, Prism]],
                   inner: Prism | None = None) -> Action | None:
         """A push as far as its tool (blade and shaft) can go before it meets one of the
-        believed ``solids``, None when it cannot get in or move 1 mm (the robot's guarded
-        move: :func:`staxbt.robots.guarded.push_tool_contact`); other actions unchanged.
-        ``obj`` is the outer estimate; with its ``inner`` prism the push is shorter by as much
-        as the true face the tool starts at may lie further in the push's direction. Without
-        this the arm was asked, step after step, for the whole push, and stopped where the
-        belief could have said."""
+        believed ``solids`` (the robot's guarded move:
+        :func:`staxbt.robots.guarded.push_tool_contact`), None when that is less than the
+        shortest push the generator proposes; other actions unchanged. ``obj`` is the outer
+        estimate; with its ``inner`` prism the push is shorter by as much as the true face the
+        tool starts at may lie further in the push's direction. Without this the arm was
+        asked, step after step, for the whole push, and stopped where the belief could have
+        said."""
         if action.kind != "push":
             return action
         others = [(oid, p) for oid, p in solids if oid != action.object_id]
@@ -228,7 +240,7 @@ class ReachFilter:
             length -= max(0.0, inner.x0 - p.x0 if action.dx > 0 else p.x1 - inner.x1)
         if length >= abs(action.dx) - 1e-9:
             return action
-        if length < NO_MOTION:
+        if length < self.config.actions.push_min_distance:
             return None
         return replace(action, dx=math.copysign(float(np.round(length, 6)), action.dx))
 

@@ -156,6 +156,10 @@ def test_the_reach_filter_cuts_a_push_where_its_tool_would_meet_a_believed_objec
     assert 0.09 < cut.dx <= 0.100 + 1e-6
     robot = FossRobot(CONFIG.with_overrides(motion={"foss_reach": True}), Scene(state))
     assert robot.execute(cut).status == "done"
+    # DARSS scores a move by where it leaves the object's silhouette: the cut push's columns
+    # are the object's in the next frame, not the whole push's.
+    after = perceive(robot.observe(), CONFIG, belief, done=cut)
+    assert np.abs(np.subtract(cut.columns, after.object("a").columns)).max() <= 1
     assert reach(belief, [Action("push", "a", dx=-0.15)]) == [Action("push", "a", dx=-0.15)]
     # Two pushes cut to the same length are one candidate.
     assert reach(belief, [Action("push", "a", dx=0.2), Action("push", "a", dx=0.25)]) == [cut]
