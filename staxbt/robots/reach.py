@@ -191,7 +191,6 @@ class ReachFilter:
         as far as its tool can go before it meets a believed solid (:meth:`tool_push`)."""
         if isinstance(source, Belief):
             planners = {o.id: estimate(source, o.id) for o in source.objects}
-            boxes = _boxes(source)
             known = ([source.target_bound] if source.target_bound else []) + list(source.felt)
             obs = source.observation
             view, camera = View(obs.depth, obs.segmentation), obs.camera
@@ -199,9 +198,9 @@ class ReachFilter:
             # A planning object's inner prism rises to the estimate's top, as the belief's does.
             planners = {o.id: _planners_object(o.id, o.outer, o.inner.z1, o.outer.circle)
                         for o in source.objects}
-            boxes = {o.id: ShelfBox.of_prism(o.id, o.outer) for o in source.objects}
             known = list(source.obstacles)
             view, camera = source.view, self.camera
+        boxes = _boxes(source)
         by_id = {o.id: o for o in source.objects}
         solids = [(o.id, o.outer) for o in source.objects]
         solids += [(f"(obstacle {k + 1})", p) for k, p in enumerate(known)]
@@ -271,6 +270,6 @@ class ReachFilter:
         return f"{link} would hit {where} in {names[sample]}"
 
 
-def _boxes(belief: Belief) -> dict[str, ShelfBox]:
-    """Every believed object's outer prism as a box, by id."""
-    return {o.id: ShelfBox.of_prism(o.id, o.outer) for o in belief.objects}
+def _boxes(source: Belief | PlanningScene) -> dict[str, ShelfBox]:
+    """Every believed (or planned) object's outer prism as a box, by id."""
+    return {o.id: ShelfBox.of_prism(o.id, o.outer) for o in source.objects}
