@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -28,8 +28,15 @@ class PolicyError(ValueError):
     """A policy name or parameter is unusable."""
 
 
-# What the arm can make of candidates, on the belief or on a predicted planning scene.
-Reach = Callable[[Belief | PlanningScene, list[Action]], list[Action]]
+class Reach(Protocol):
+    """What the arm can make of candidates, on the belief or on a predicted planning scene
+    (a robot's ``ReachFilter``)."""
+
+    def __call__(self, source: Belief | PlanningScene,
+                 actions: list[Action]) -> list[Action]: ...
+
+    def split(self, source: Belief | PlanningScene,
+              actions: list[Action]) -> tuple[list[Action], list[Action]]: ...
 
 
 @dataclass
@@ -72,7 +79,13 @@ class PolicyBase:
 
     def reachable(self, source: Belief | PlanningScene, actions: list[Action]) -> list[Action]:
         """Those of ``actions`` the paired robot's arm can make (all, without a robot)."""
-        return actions if self.reach is None else self.reach(source, actions)
+        return self.split_by_reach(source, actions)[0]
+
+    def split_by_reach(self, source: Belief | PlanningScene,
+                       actions: list[Action]) -> tuple[list[Action], list[Action]]:
+        """The actions the arm can make (a push cut to where its tool can go), and those of
+        ``actions`` it cannot make at all (none without a robot)."""
+        return (actions, []) if self.reach is None else self.reach.split(source, actions)
 
     def preprocess(self, state: ShelfState) -> ShelfState:
         """Change the shelf before the episode (only DAR (destacked) does)."""

@@ -75,11 +75,10 @@ class Darss(PolicyBase):
     def rank(self, belief: Belief) -> list[Action]:
         scene = scene_from_belief(belief)
         generated = generate_actions(scene, self.config, self.camera, self.kinds)
-        actions = self.reachable(belief, generated)
+        actions, dropped = self.split_by_reach(belief, generated)
         score = self._score(belief, actions, scene)
         if self.param("enabling") and len(actions) and score.max() <= 1e-9:
-            kept = set(actions)
-            held = self._held_back(belief, [a for a in generated if a not in kept], scene)
+            held = self._held_back(belief, dropped, scene)
             enabling = self._enabling(belief, scene, actions, score, held)
             return _by_enabling(actions, score, enabling, self.ties())
         return rank_by(actions, score, self.ties())

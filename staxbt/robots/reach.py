@@ -189,6 +189,13 @@ class ReachFilter:
         """The actions the hand can make, on a belief or on a planning scene (a policy's
         prediction of the shelf after a move: its objects' outer prisms and tops), each push
         as far as its tool can go before it meets a believed solid (:meth:`tool_push`)."""
+        return self.split(source, actions)[0]
+
+    def split(self, source: Belief | PlanningScene,
+              actions: list[Action]) -> tuple[list[Action], list[Action]]:
+        """What :meth:`__call__` returns, and those of ``actions`` the hand cannot make at
+        all. A push it cuts is in neither list as generated: its cut is in the first, so a
+        caller that asks which moves are out of reach must not take a set difference."""
         if isinstance(source, Belief):
             planners = {o.id: estimate(source, o.id) for o in source.objects}
             known = ([source.target_bound] if source.target_bound else []) + list(source.felt)
@@ -205,19 +212,22 @@ class ReachFilter:
         solids = [(o.id, o.outer) for o in source.objects]
         solids += [(f"(obstacle {k + 1})", p) for k, p in enumerate(known)]
         out: dict[Action, None] = {}  # ordered, and two pushes cut to one length are one
+        dropped: list[Action] = []
         for action in actions:
             obj = planners.get(action.object_id)
             if obj is None:
+                dropped.append(action)
                 continue
             o = by_id[action.object_id]
             made = self.tool_push(obj, action, solids, o.inner)
             if made is None or self._why_not(obj, made, boxes) is not None:
+                dropped.append(action)
                 continue
             if made is not action:  # the object's silhouette where the cut push leaves it
                 made = replace(made, columns=predicted_columns(
                     view, o.label, o.inner.shifted(made.dx, 0.0, 0.0), camera))
             out[made] = None
-        return list(out)
+        return list(out), dropped
 
     def tool_push(self, obj: ShelfObject, action: Action, solids: list[tuple[str, Prism]],
                   inner: Prism | None = None) -> Action | None:

@@ -163,6 +163,9 @@ def test_the_reach_filter_cuts_a_push_where_its_tool_would_meet_a_believed_objec
     assert reach(belief, [Action("push", "a", dx=-0.15)]) == [Action("push", "a", dx=-0.15)]
     # Two pushes cut to the same length are one candidate.
     assert reach(belief, [Action("push", "a", dx=0.2), Action("push", "a", dx=0.25)]) == [cut]
+    # A cut push is not out of reach: DARSS's enabling must not count a's whole push as a
+    # move the arm cannot make (it did, taking the candidates from the generated actions).
+    assert reach.split(belief, [Action("push", "a", dx=0.2)]) == ([cut], [])
 
 
 def test_the_reach_filter_drops_a_push_whose_tool_cannot_get_in_past_a_believed_object(
@@ -171,7 +174,8 @@ def test_the_reach_filter_drops_a_push_whose_tool_cannot_get_in_past_a_believed_
     state = make_state([box("a", (0.06, 0.06, 0.10), (0.0, -0.1, 0.0)),
                         box("n", (0.04, 0.04, 0.10), (-0.06, 0.0, 0.0))])
     belief = perceive(observe(state), CONFIG)
-    assert ReachFilter(CONFIG)(belief, [Action("push", "a", dx=0.1)]) == []
+    push = Action("push", "a", dx=0.1)
+    assert ReachFilter(CONFIG).split(belief, [push]) == ([], [push])
 
 
 @pytest.mark.parametrize("n", [10, 16])
