@@ -118,3 +118,34 @@ def test_a_stack_is_found_when_its_bases_restored_top_reads_high():
                [(0.1, 0.2), (0.15, 0.2)])
     assert _support_of(2, {1: high, 2: upper}, Camera.from_config(DEFAULT.camera),
                        carmine).on is None
+
+
+@pytest.mark.parametrize(("nearer", "known"), [(0.002, True), (0.005, False)])
+def test_a_restored_front_face_is_known_though_its_edge_pixels_read_nearer(nearer, known):
+    """On a restored frame two points of one face may differ by twice the surface's slack:
+    the head camera's rectified frames put a box's top row of front pixels 2 mm nearer than
+    the face (seen on the default shelf from the Fetch's observation pose). The front was then
+    taken for unseen and the outer prism reached a whole box depth out in front of it, where
+    it left the box no floor to be put down on and no room to be pushed. An edge further off
+    than the slack allows still leaves the front unknown."""
+    import dataclasses
+
+    import numpy as np
+
+    b = box("b", (0.12, 0.08, 0.15), (0.1, 0.0, 0.0))
+    obs = observe(make_state([b], target=target_at(-0.3, -0.2)))
+    (label,) = [k for k, v in obs.labels.items() if v == "b"]
+    mine = obs.segmentation == label
+    face = mine & (np.abs(obs.depth - obs.depth[mine].min()) < 1e-4)  # the front face
+    edge = np.flatnonzero(face.any(axis=1))[0]
+    depth = obs.depth.copy()
+    depth[edge, face[edge]] -= nearer
+    carmine = DEFAULT.with_overrides(sensor={"model": "carmine"})
+    (e,) = [o for o in estimate_objects(dataclasses.replace(obs, depth=depth), carmine)
+            if o.label == label]
+    if known:
+        # the nearest point, grown by the slack
+        assert e.outer.y1 == pytest.approx(0.04 + nearer + carmine.perception.restored_slack,
+                                           abs=1e-4)
+    else:
+        assert e.outer.y1 > 0.04 + 0.05  # a box depth or more out in front

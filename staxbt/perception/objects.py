@@ -243,7 +243,9 @@ def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = Non
         return _ambiguous_fit(s, config, occ, pixel, top_out, top_known)
     # Only a front face is seen at one depth over two columns and two rows (a side face's
     # depth changes from column to column, a top face's from row to row).
-    front_rows = (np.abs(y - y_max) < flat) & ~on_top
+    # On a restored frame two points of one face may differ by twice the surface's slack
+    # (the nearest one, y_max, is often an edge pixel that much nearer than the face).
+    front_rows = (np.abs(y - y_max) < flat + 2 * _noise_slack(config)) & ~on_top
     front_known = (len(np.unique(s.cols[front_rows])) >= 2
                    and len(np.unique(s.rows[front_rows])) >= 2)
     front_out = y_max if front_known else min(y_max + d_max, ymax)
