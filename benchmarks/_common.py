@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import statistics
 import time
 from collections.abc import Callable
@@ -45,3 +46,22 @@ def per_second(fn: Callable[[], object], repeat: int, rounds: int = 5) -> float:
             fn()
         rates.append(repeat / (time.perf_counter() - start))
     return statistics.median(rates)
+
+
+def trial_verdict(stdout: str, stderr: str = "", code: int = 0) -> tuple[bool, str, int]:
+    """A ``python -m staxbt.run``'s output read: revealed, its verdict line, the steps it
+    printed (RuntimeError when it printed no verdict)."""
+    verdict = next((line for line in stdout.splitlines()
+                    if line.startswith(("SUCCESS: ", "FAILURE: "))), None)
+    if verdict is None:
+        raise RuntimeError(f"no verdict (exit {code}):\n{stdout}{stderr}")
+    steps = len(re.findall(r"^step +\d+: ", stdout, re.MULTILINE))
+    return verdict.startswith("SUCCESS"), verdict, steps
+
+
+def revealed(rows: list[dict]) -> str:
+    """'trials | revealed (share) | median steps of those revealed' of trial rows (each with
+    ``success`` and ``steps``), as the first cells of a Markdown table row."""
+    won = [r for r in rows if r["success"]]
+    median = statistics.median(r["steps"] for r in won) if won else float("nan")
+    return f"| {len(rows)} | {len(won)} ({100 * len(won) / len(rows):.0f} %) | {median:g} |"

@@ -16,13 +16,13 @@ per pose and a Markdown table.
 from __future__ import annotations
 
 import argparse
-import re
-import statistics
 import subprocess
 import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+
+from _common import revealed, trial_verdict
 
 X, Y, Z, TILT = 0.02, 1.1324, 0.495, 15.86  # the Fetch's observation pose (README)
 DY = (0.0, -0.0004, 0.0003, 0.0007, -0.0007, 0.001)
@@ -45,22 +45,15 @@ def one_trial(pose: tuple[float, float, float], policy: str | None, tmp: Path,
     cmd = [sys.executable, "-m", "staxbt.run", "--config", str(config),
            "--max-steps", str(HORIZON), *(["--policy", policy] if policy else [])]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=TRIAL_TIMEOUT_S)
-    verdict = next((line for line in out.stdout.splitlines()
-                    if line.startswith(("SUCCESS: ", "FAILURE: "))), None)
-    if verdict is None:
-        raise RuntimeError(f"no verdict (exit {out.returncode}):\n{out.stdout}{out.stderr}")
-    return {"pose": pose, "success": verdict.startswith("SUCCESS"), "verdict": verdict,
-            "steps": len(re.findall(r"^step +\d+: ", out.stdout, re.MULTILINE))}
+    success, verdict, steps = trial_verdict(out.stdout, out.stderr, out.returncode)
+    return {"pose": pose, "success": success, "verdict": verdict, "steps": steps}
 
 
 def table(rows: list[dict]) -> str:
-    won = [r for r in rows if r["success"]]
-    median = statistics.median(r["steps"] for r in won) if won else float("nan")
     return "\n".join((
         "| poses | revealed | median steps (revealed) | steps, all trials |",
         "|---|---|---|---|",
-        f"| {len(rows)} | {len(won)} ({100 * len(won) / len(rows):.0f} %) | {median:g} | "
-        f"{sum(r['steps'] for r in rows)} |"))
+        f"{revealed(rows)} {sum(r['steps'] for r in rows)} |"))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -15,7 +15,6 @@ time. The client is pinned to one core and the peer to another where there are t
 from __future__ import annotations
 
 import argparse
-import re
 import statistics
 import subprocess
 import sys
@@ -26,6 +25,8 @@ from pathlib import Path
 from bench_fetch_wire import CLIENT_CORE, _pin, peer_process
 
 from staxbt.bt.recorder import read_recording
+
+from _common import revealed, trial_verdict
 
 RATE = 10.0  # simulated seconds per wall-clock second, as tests/fetch/fetch_wire.py
 TRIAL_TIMEOUT_S = 900.0
@@ -47,24 +48,17 @@ def one_trial(objects: int, seed: int, extra: list[str], keep: Path | None = Non
         if keep is not None:
             (keep / "run.txt").write_text(out.stdout + out.stderr)
             (keep / "peer.txt").write_text("\n".join(peer.log) + "\n")
-        verdict = next((line for line in out.stdout.splitlines()
-                        if line.startswith(("SUCCESS: ", "FAILURE: "))), None)
-        if verdict is None:
-            raise RuntimeError(f"no verdict (exit {out.returncode}):\n{out.stdout}{out.stderr}")
+        success, verdict, steps = trial_verdict(out.stdout, out.stderr, out.returncode)
         outcomes = [m.get("status") for m in read_recording(record).topic("/robot/outcome")]
-        return {"success": verdict.startswith("SUCCESS"), "verdict": verdict,
-                "steps": len(re.findall(r"^step +\d+: ", out.stdout, re.MULTILINE)),
-                "suction_lost": outcomes.count("suction_lost"),
-                "wall": wall}
+        return {"success": success, "verdict": verdict, "steps": steps,
+                "suction_lost": outcomes.count("suction_lost"), "wall": wall}
 
 
 def table(rows: list[dict]) -> str:
-    won = [r for r in rows if r["success"]]
-    median = statistics.median(r["steps"] for r in won) if won else float("nan")
     return "\n".join((
         "| trials | revealed | median steps (revealed) | suction lost / steps | wall s (median) |",
         "|---|---|---|---|---|",
-        f"| {len(rows)} | {len(won)} ({100 * len(won) / len(rows):.0f} %) | {median:g} | "
+        f"{revealed(rows)} "
         f"{sum(r['suction_lost'] for r in rows)} / {sum(r['steps'] for r in rows)} | "
         f"{statistics.median(r['wall'] for r in rows):.0f} |"))
 
