@@ -123,7 +123,7 @@ def test_a_stack_is_found_when_its_bases_restored_top_reads_high():
 @pytest.mark.parametrize(("nearer", "known"), [(0.002, True), (0.005, False)])
 def test_a_restored_front_face_is_known_though_its_edge_pixels_read_nearer(nearer, known):
     """On a restored frame two points of one face may differ by twice the surface's slack:
-    the head camera's rectified frames put a box's top row of front pixels 2 mm nearer than
+    the head camera's rectified frames put one row of a box's front pixels 2 mm nearer than
     the face (seen on the default shelf from the Fetch's observation pose). The front was then
     taken for unseen and the outer prism reached a whole box depth out in front of it, where
     it left the box no floor to be put down on and no room to be pushed. An edge further off

@@ -243,8 +243,8 @@ def _fit(s: _Segment, obs: Observation, config: Config, fitted: str | None = Non
         return _ambiguous_fit(s, config, occ, pixel, top_out, top_known)
     # Only a front face is seen at one depth over two columns and two rows (a side face's
     # depth changes from column to column, a top face's from row to row).
-    # On a restored frame two points of one face may differ by twice the surface's slack
-    # (the nearest one, y_max, is often an edge pixel that much nearer than the face).
+    # On a restored frame two points of one face may differ by twice the surface's slack (a
+    # rectified head-camera frame put one row of a box's front 2 mm nearer than the rest).
     front_rows = (np.abs(y - y_max) < flat + 2 * _noise_slack(config)) & ~on_top
     front_known = (len(np.unique(s.cols[front_rows])) >= 2
                    and len(np.unique(s.rows[front_rows])) >= 2)
