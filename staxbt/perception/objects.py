@@ -486,7 +486,7 @@ def _with_supports(fits: dict[int, _Fit], raw: dict[int, _Segment], obs: Observa
             columns=(int(s.cols.min()), int(s.cols.max())), pixels=len(s.rows),
             color=tuple(int(c) for c in colour)))
     tol = config.perception.plane_tolerance
-    out = [replace(o, outer=_clipped(o, out, tol)) for o in out]
+    out = [replace(o, outer=_clipped(o, out, tol, _noise_slack(config))) for o in out]
     if _restored(config):  # a restored segment's stray edge pixel is not the object's
         out = [replace(o, columns=_inside_span(o.columns, column_span(o.outer, obs.camera)))
                for o in out]
@@ -522,24 +522,32 @@ def _grown(p: Prism, slack: float, config: Config) -> Prism:
                min(p.y1 + slack, ymax), p.z0, p.z1 + slack)
 
 
-def _clipped(o: ObservedObject, others: list[ObservedObject], tol: float) -> Prism:
+def _clipped(o: ObservedObject, others: list[ObservedObject], tol: float,
+             slack: float = 0.0) -> Prism:
     """The outer box, pulled back from what other objects certainly occupy.
 
     Two objects never interpenetrate, so an unseen extent of ``o`` stops where another
-    object's inner prism begins, along any axis where their certain parts line up.
+    object's inner prism begins, along any axis where their certain parts line up
+    (``slack``: how far a restored surface may lie from the truth).
     """
     p, a = o.outer, o.inner
-    x0, x1, y0, y1, z0 = p.x0, p.x1, p.y0, p.y1, p.z0
+    x0, x1, y0, y1, z0, z1 = p.x0, p.x1, p.y0, p.y1, p.z0, p.z1
     for b in (other.inner for other in others if other.label != o.label):
         z = min(a.z1, b.z1) - max(a.z0, b.z0) > tol
         under = b.z1 <= a.z0 + tol
+        over = b.z0 >= a.z1 - tol
         sideways = z and not p.circle  # a fitted circle is already tight in x and y
-        if not (under or sideways):
+        if not (under or over or sideways):
             continue
         ys = _span(b, 1, a.x0, a.x1, tol)  # b's y-extent over a's x-range
         xs = _span(b, 0, a.y0, a.y1, tol)
         if ys is not None and xs is not None and under:
             z0 = max(z0, b.z1)  # b lies under it: it cannot reach lower than b's top
+        if ys is not None and xs is not None and over:
+            # b lies over it, and a top is flat: the rays over its front that met b's front
+            # said nothing of how high it reaches behind (a stack's middle box seemed as
+            # tall as the stack, and no arm could lift the top box over it).
+            z1 = min(z1, max(b.z0 + slack, a.z1))
         if not sideways:
             continue
         if ys is not None and ys[1] <= a.y0 + tol:
@@ -551,8 +559,8 @@ def _clipped(o: ObservedObject, others: list[ObservedObject], tol: float) -> Pri
         if xs is not None and xs[0] >= a.x1 - tol:
             x1 = min(x1, xs[0])
     if p.circle:
-        return p.with_z(min(z0, a.z0), p.z1)
-    return box(min(x0, a.x0), max(x1, a.x1), min(y0, a.y0), max(y1, a.y1), min(z0, a.z0), p.z1)
+        return p.with_z(min(z0, a.z0), z1)
+    return box(min(x0, a.x0), max(x1, a.x1), min(y0, a.y0), max(y1, a.y1), min(z0, a.z0), z1)
 
 
 def _span(b: Prism, axis: int, lo: float, hi: float, tol: float) -> tuple[float, float] | None:
