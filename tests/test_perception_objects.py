@@ -149,3 +149,35 @@ def test_a_restored_front_face_is_known_though_its_edge_pixels_read_nearer(neare
                                            abs=1e-4)
     else:
         assert e.outer.y1 > 0.04 + 0.05  # a box depth or more out in front
+
+
+def _tall_stack():
+    """A stack of three whose middle and top boxes share one footprint: the rays over the
+    middle box's front meet the top box's front, and say nothing of how high it reaches."""
+    return make_state([box("base", (0.14, 0.05, 0.08), (-0.08, 0.07, 0.0)),
+                       box("middle", (0.065, 0.05, 0.16), (-0.053, 0.07, 0.08)),
+                       box("top", (0.065, 0.05, 0.065), (-0.053, 0.07, 0.24))],
+                      target=target_at(-0.08, -0.1),
+                      support={"middle": "base", "top": "middle"})
+
+
+def test_an_outer_prism_ends_under_what_certainly_lies_over_it():
+    est, _ = _estimate(_tall_stack())
+    # A top is flat: the middle box cannot rise into the box resting on it.
+    assert est["middle"].outer.z1 <= est["top"].inner.z0 + 1e-9
+    assert est["middle"].outer.z1 >= 0.24 - 1e-4  # and still contains the truth
+    assert est["base"].outer.z1 <= est["middle"].inner.z0 + 1e-9
+
+
+def test_the_top_of_a_tall_stack_can_be_lifted_off():
+    from staxbt.actions.generate import generate_actions
+    from staxbt.actions.planning import scene_from_belief
+    from staxbt.perception.belief import perceive
+    from staxbt.render.camera import Camera
+
+    belief = perceive(observe(_tall_stack()), DEFAULT)
+    actions = generate_actions(scene_from_belief(belief), DEFAULT,
+                               Camera.from_config(DEFAULT.camera))
+    # When the middle box seemed as tall as the stack, the tool's arm, run in over it, could
+    # not reach the top box's face.
+    assert any(a.object_id == "top" and a.kind == "destack" for a in actions)

@@ -114,3 +114,24 @@ def test_reveal_clears_the_stack_in_three_steps_whatever_the_seed(seed):
     robot = FossRobot(DEFAULT, Scene(_stack_blockage(), seed))
     result = run_episode(robot, make_policy("reveal", DEFAULT, CAMERA), DEFAULT, 8, seed=seed)
     assert result.success and result.steps == 3
+
+
+def _tall_stack_behind_a_box():
+    """Benchmark shelf 10 of 16 objects, by hand: the target peeks out behind a stack of three
+    whose middle and top boxes share a footprint, with a low box in front of the stack."""
+    return make_state([box("base", (0.14, 0.05, 0.08), (-0.08, 0.07, 0.0)),
+                       box("middle", (0.065, 0.05, 0.16), (-0.053, 0.07, 0.08)),
+                       box("top", (0.065, 0.05, 0.065), (-0.053, 0.07, 0.24)),
+                       box("front", (0.12, 0.06, 0.08), (-0.07, 0.19, 0.0)),
+                       box("distract", (0.08, 0.08, 0.1), (0.3, -0.2, 0.0))],
+                      target=target_at(-0.08, -0.1), support={"middle": "base", "top": "middle"})
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reveal_takes_a_tall_stack_apart_whatever_the_seed(seed):
+    # When the middle box's outer prism reached the stack's top, the top box had no move and
+    # every seed reached the horizon.
+    robot = FossRobot(DEFAULT, Scene(_tall_stack_behind_a_box(), seed))
+    result = run_episode(robot, make_policy("reveal", DEFAULT, CAMERA), DEFAULT, 10, seed=seed)
+    assert result.success and result.steps <= 4
+    assert [r.action.object_id for r in result.records][-3:] == ["top", "middle", "base"]
