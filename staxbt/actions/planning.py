@@ -32,6 +32,7 @@ class PlanningObject:
     below_areas: tuple[float, ...]  # cross-section areas of the objects beneath it
     columns: tuple[int, int] | None  # the image columns it covers now (DARSS's sigma_t)
     label: int | None = None  # its segmentation label, when it comes from an observation
+    may_rest_on: tuple[str, ...] = ()  # what it may rest on instead of ``support`` (hidden)
 
     @property
     def height(self) -> float:
@@ -85,7 +86,8 @@ def scene_from_belief(belief: Belief) -> PlanningScene:
         outer = o.outer if o.outer.z0 <= o.bottom else o.outer.with_z(o.bottom, o.outer.z1)
         out.append(PlanningObject(o.id, outer, o.inner, support, o.label not in resting,
                                   o.top_known and o.shape != "unknown", tuple(below),
-                                  _standing(belief, o, view), o.label))
+                                  _standing(belief, o, view), o.label,
+                                  tuple(ids[m] for m in o.might_rest_on if m in ids)))
     # What certainly stands where nothing seen can be moved: the seen target, and whatever the
     # tool has met that no estimate explains (a hidden object it was blocked by).
     bound = belief.target_bound

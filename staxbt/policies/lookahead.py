@@ -44,8 +44,11 @@ def moved_scene(scene: PlanningScene, action: Action, node: Node) -> PlanningSce
     o = by_id[action.object_id]
     support = action.support if action.is_suction else FLOOR
     below = () if support == FLOOR else (by_id[support].inner.area, *by_id[support].below_areas)
-    freed = o.support if not any(q.support == o.support for q in scene.objects
-                                 if q.id != o.id) else None
+    # What it rests on, or may rest on, holds nothing up once it is gone, unless another
+    # object rests or may rest there too.
+    under = {o.support, *o.may_rest_on} - {None, FLOOR}
+    freed = {u for u in under if not any(q.support == u or u in q.may_rest_on
+                                         for q in scene.objects if q.id != o.id)}
     objects = []
     for p in scene.objects:
         if p.id == o.id:
@@ -54,7 +57,7 @@ def moved_scene(scene: PlanningScene, action: Action, node: Node) -> PlanningSce
                         support=support, below_areas=below)
         elif p.id == support:
             p = replace(p, is_top=False)
-        elif p.id == freed:
+        elif p.id in freed:
             p = replace(p, is_top=True)
         objects.append(replace(p, columns=None if p.label is None
                                else label_columns(node.segmentation, p.label)))
