@@ -27,6 +27,7 @@ from staxbt.render.camera import Camera
 from staxbt.render.renderer import target_visibility
 from staxbt.world.action import Action
 from staxbt.world.first_order import apply_action
+from staxbt.world.geometry import Prism
 from staxbt.world.state import ShelfState
 
 
@@ -58,6 +59,9 @@ def seen_covered(belief: Belief, actions: list[Action], scene: PlanningScene,
             (r0, r1, c0, c1), mask = shown
             out[i] = np.count_nonzero(mask & belief.target_mask[r0:r1, c0:c1])
     return out
+
+
+_CLEARING = 1e-6  # an enabling score below any real one: clearing the way is the fallback
 
 
 @register
@@ -119,7 +123,41 @@ class Darss(PolicyBase):
                                     self.camera, self.kinds, blocked, self.reach)
             if freed:
                 out[i] = max(0.0, float(self._score(belief, freed, after).max()))
+        if out.max() <= 1e-9:
+            out = _CLEARING * self._clearing(belief, scene, actions, score, held | blocked)
         return out
+
+    def _clearing(self, belief: Belief, scene: PlanningScene, actions: list[Action],
+                  score: np.ndarray, waiting: set[str]) -> np.ndarray:
+        """1 for each action tied at the best score that takes an object from before one of
+        ``waiting`` (objects that cannot be moved, or only beyond the arm) that hides some of
+        the target's distribution, to where it stands before none of them; 0 for the rest.
+        Where no one move makes a reducing one possible, the order was chance: on the Fetch
+        it moved boxes to and fro for 12 steps while the box before the target waited for
+        three in front of it to go."""
+        prefix = prefix_sums(belief.p_target)
+        objects = {o.id: o for o in scene.objects}
+        hiding = [objects[w].outer for w in waiting
+                  if w in objects and column_support(prefix, objects[w].columns) > 1e-9]
+        out = np.zeros(len(actions))
+        if not hiding:
+            return out
+        reach = self.config.actions.tool_width / 2  # the arm comes in over the tool's width
+        for i in np.flatnonzero(score >= score.max() - 1e-9):
+            a = actions[i]
+            p = objects[a.object_id].outer
+            moved = p.shifted(a.dx, a.dy, a.dz)
+            onto_waiting = a.is_suction and a.support in waiting  # it would hold one down
+            if any(_before(p, w, reach) for w in hiding) and not onto_waiting and \
+                    not any(_before(moved, w, reach) for w in hiding):
+                out[i] = 1.0
+        return out
+
+
+def _before(p: Prism, w: Prism, margin: float) -> bool:
+    """Whether ``p`` stands between ``w`` and the opening, over ``w``'s width and ``margin``
+    on either side."""
+    return p.y1 > w.y1 and min(p.x1, w.x1 + margin) - max(p.x0, w.x0 - margin) > 0
 
 
 def _by_enabling(actions: list[Action], score: np.ndarray, enabling: np.ndarray,
