@@ -134,7 +134,7 @@ class Darss(PolicyBase):
         the target's distribution, to where it stands before none of them; 0 for the rest.
         Where no one move makes a reducing one possible, the order was chance: on the Fetch
         it moved boxes to and fro for 12 steps while the box before the target waited for
-        three in front of it to go."""
+        the boxes in front of it to go."""
         prefix = prefix_sums(belief.p_target)
         objects = {o.id: o for o in scene.objects}
         hiding = [objects[w].outer for w in waiting
@@ -142,14 +142,14 @@ class Darss(PolicyBase):
         out = np.zeros(len(actions))
         if not hiding:
             return out
-        reach = self.config.actions.tool_width / 2  # the arm comes in over the tool's width
+        margin = self.config.actions.tool_width / 2  # the arm comes in over the tool's width
         for i in np.flatnonzero(score >= score.max() - 1e-9):
             a = actions[i]
             p = objects[a.object_id].outer
             moved = p.shifted(a.dx, a.dy, a.dz)
             onto_waiting = a.is_suction and a.support in waiting  # it would hold one down
-            if any(_before(p, w, reach) for w in hiding) and not onto_waiting and \
-                    not any(_before(moved, w, reach) for w in hiding):
+            if any(_before(p, w, margin) for w in hiding) and not onto_waiting and \
+                    not any(_before(moved, w, margin) for w in hiding):
                 out[i] = 1.0
         return out
 
