@@ -79,15 +79,13 @@ def _recorded_trial(tmp_path, *peer_args: str,
     return verdict, run.text, peer.out.text
 
 
-def test_the_default_trial_over_the_wire_runs_to_its_verdict_and_reads_back(tmp_path):
+def test_the_default_trial_over_the_wire_reveals_the_target_and_reads_back(tmp_path):
     # The default 10-object shelf and the default tree, as a user first runs them. Which moves
     # DARSS makes varies from run to run (the wire's timing moves the base's last millimetre,
-    # README "What is simplified"), and so does the verdict: how often it reveals the target
-    # is measured by benchmarks/bench_wire_trials.py, not asserted here.
+    # README "What is simplified"); benchmarks/bench_wire_trials.py measures how often it
+    # reveals the target (README "The real Fetch": every one of its last 40 trials).
     verdict, run, _ = _recorded_trial(tmp_path, timeout=DEFAULT_TRIAL_TIMEOUT)
-    # A trial may end short of the target (the horizon, no feasible action left), never in a
-    # fault of the robot or of the wire.
-    assert verdict == "SUCCESS" or "FAILURE: robot fault" not in run, run
+    assert verdict == "SUCCESS", run
 
 
 def test_a_stack_trial_over_the_wire_lifts_the_top_off_first(tmp_path, stack):
