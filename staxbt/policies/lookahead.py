@@ -54,7 +54,7 @@ def moved_scene(scene: PlanningScene, action: Action, node: Node) -> PlanningSce
         if p.id == o.id:
             d = (action.dx, action.dy, action.dz)
             p = replace(p, outer=p.outer.shifted(*d), inner=p.inner.shifted(*d),
-                        support=support, below_areas=below)
+                        support=support, below_areas=below, may_rest_on=())
         elif p.id == support:
             p = replace(p, is_top=False)
         elif p.id in freed:
