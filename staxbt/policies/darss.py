@@ -116,7 +116,8 @@ class Darss(PolicyBase):
             return out
         root = root_node(belief, actions, self.camera, occupancy_model(self.config, self.camera))
         objects = {o.id: o for o in scene.objects}
-        for i in np.flatnonzero(score >= score.max() - 1e-9):
+        tied = np.flatnonzero(score >= score.max() - 1e-9)
+        for i in tied:
             a = actions[i]
             o = objects[a.object_id]
             after, freed = freed_by(scene, a, after_move(root, o.label, o, a), self.config,
@@ -124,14 +125,15 @@ class Darss(PolicyBase):
             if freed:
                 out[i] = max(0.0, float(self._score(belief, freed, after).max()))
         if out.max() <= 1e-9:
-            out = _CLEARING * self._clearing(belief, scene, actions, score, held | blocked)
+            out = _CLEARING * self._clearing(belief, scene, actions, tied, held | blocked)
         return out
 
     def _clearing(self, belief: Belief, scene: PlanningScene, actions: list[Action],
-                  score: np.ndarray, waiting: set[str]) -> np.ndarray:
-        """1 for each action tied at the best score that takes an object from before one of
-        ``waiting`` (objects that cannot be moved, or only beyond the arm) that hides some of
-        the target's distribution, to where it stands before none of them; 0 for the rest.
+                  tied: np.ndarray, waiting: set[str]) -> np.ndarray:
+        """1 for each action of ``tied`` (those at the best score) that takes an object from
+        before one of ``waiting`` (objects that cannot be moved, or only beyond the arm) that
+        hides some of the target's distribution, to where it stands before none of them; 0
+        for the rest.
         Where no one move makes a reducing one possible, the order was chance: on the Fetch
         it moved boxes to and fro for 12 steps while the box before the target waited for
         the boxes in front of it to go."""
@@ -143,7 +145,7 @@ class Darss(PolicyBase):
         if not hiding:
             return out
         margin = self.config.actions.tool_width / 2  # the arm comes in over the tool's width
-        for i in np.flatnonzero(score >= score.max() - 1e-9):
+        for i in tied:
             a = actions[i]
             p = objects[a.object_id].outer
             moved = p.shifted(a.dx, a.dy, a.dz)
